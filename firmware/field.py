@@ -1,0 +1,323 @@
+"""The navigation function F_N = A_N*F0 + sum A_c*G_c and its descent direction, integers only.
+
+Notation (see docs/navigation.md): v = F0/u0 in [0, 1] is the room's table (1 on the door, 0
+on the walls of the configuration space); the descent direction of F_N is
+
+    D = grad v + sum_j b_j * K_j,    K_j = sum_i s_i (p - c_ij) / |p - c_ij|**2   [1/mm]
+
+where c_ij are the 36 images (one ring of cells of the method of images) of charge j in the
+configuration-space rectangle, s_i = +-1 their signs. With these images the charge is the
+rectangle's Dirichlet Green's function to ~0.5%: the walls stay at 0, the door keeps u0, and
+F_N keeps the maximum principle (no interior minimum). b_j = A_j*1000/(2*pi) / A_N.
+
+Numbers are block floating point: a vector (x, y) with a shared exponent e means
+(x, y) * 2**e. Mantissas stay below 2**29 and every intermediate below 2**30. Nothing here
+allocates after ``__init__``: results are written to attributes (returning a tuple would
+allocate), and charges live in lists allocated once.
+"""
+
+from firmware.fixmath import absmax, isqrt, nshift
+
+try:
+    from micropython import const
+except ImportError:
+    def const(x):
+        return x
+
+_M28 = const(1 << 28)
+_Q12 = const(4096)
+
+
+class Field:
+    """Navigation field of one (room, door) table plus the charges placed so far.
+
+    :param image: a parsed ``shared.tableformat.Image``
+    :param max_charges: capacity of the charge lists (allocated here, once)
+    :param kappa_q8: charge strength factor kappa, Q8 (384 = 1.5)
+    :param rho_mm: guard radius rho around an obstacle point [mm] (AGV radius + margin)
+    """
+
+    def __init__(self, image, max_charges=64, kappa_q8=384, rho_mm=300):
+        self.buf = image.buf
+        self.image = image
+        self.max_charges = max_charges
+        self.kr = (kappa_q8 * rho_mm) >> 8          # kappa * rho [mm], Q0
+        self.ci = [0] * max_charges                 # grid node of charge j (x index)
+        self.cj = [0] * max_charges                 # grid node of charge j (y index)
+        self.cx = [0] * max_charges                 # charge position [mm], config frame
+        self.cy = [0] * max_charges
+        self.bm = [0] * max_charges                 # strength b_j mantissa in [2**13, 2**14)
+        self.be = [0] * max_charges                 # strength b_j exponent
+        self.n = 0
+        self.full = 0                               # detections dropped for lack of room
+        # accumulator registers (block float vector)
+        self.ax = 0
+        self.ay = 0
+        self.ae = 0
+        # results
+        self.gx = 0          # grad v at the last _grad_v point: (gx, gy) * 2**ge [1/m]
+        self.gy = 0
+        self.ge = 0
+        self.dx = 0          # descent direction: (dx, dy) * 2**de
+        self.dy = 0
+        self.de = 0
+        self.k = -1
+        self.select(0)
+
+    def select(self, k):
+        """Use table k of the image (a (room, door) pair) and forget all charges."""
+        t = self.image.tables[k]
+        self.k = k
+        self.t = t
+        self.nx = t.nx
+        self.ny = t.ny
+        self.nbx = t.nbx
+        self.hx = t.hx_um
+        self.hy = t.hy_um
+        self.ox_um = t.ox_mm * 1000
+        self.oy_um = t.oy_mm * 1000
+        self.ux_max = (t.nx - 1) * t.hx_um          # grid extent [um]
+        self.uy_max = (t.ny - 1) * t.hy_um
+        self.len_mm = t.len_mm
+        self.wid_mm = t.wid_mm
+        self.sx = t.sx
+        self.sy = t.sy
+        self.se = t.se
+        self.eoff = t.exp_off
+        self.moff = t.man_off
+        self.n = 0
+        self.full = 0
+
+    # --- F0 -------------------------------------------------------------------------------
+    def _grad_v(self, x_um, y_um):
+        """grad v at a building-frame point [um], bilinear in the cell: -> (gx, gy, ge)."""
+        b = self.buf
+        u = x_um - self.ox_um
+        if u < 0:
+            u = 0
+        elif u > self.ux_max:
+            u = self.ux_max
+        w = y_um - self.oy_um
+        if w < 0:
+            w = 0
+        elif w > self.uy_max:
+            w = self.uy_max
+        hx = self.hx
+        hy = self.hy
+        nx = self.nx
+        i = u // hx
+        if i > nx - 2:
+            i = nx - 2
+        j = w // hy
+        if j > self.ny - 2:
+            j = self.ny - 2
+        tx = ((u - i * hx) << 12) // hx             # Q12 fraction in the cell
+        ty = ((w - j * hy) << 12) // hy
+        # mantissas of the four corners [u16] and their block exponents [u8]
+        k = self.moff + 2 * (j * nx + i)
+        m00 = b[k] | (b[k + 1] << 8)
+        m10 = b[k + 2] | (b[k + 3] << 8)
+        k += 2 * nx
+        m01 = b[k] | (b[k + 1] << 8)
+        m11 = b[k + 2] | (b[k + 3] << 8)
+        eo = self.eoff
+        nbx = self.nbx
+        r0 = eo + (j >> 3) * nbx
+        r1 = eo + ((j + 1) >> 3) * nbx
+        e00 = b[r0 + (i >> 3)]
+        e10 = b[r0 + ((i + 1) >> 3)]
+        e01 = b[r1 + (i >> 3)]
+        e11 = b[r1 + ((i + 1) >> 3)]
+        e = e00
+        if e10 < e:
+            e = e10
+        if e01 < e:
+            e = e01
+        if e11 < e:
+            e = e11
+        # align to the largest magnitude (smallest exponent)
+        m00 = m00 >> (e00 - e) if e00 - e < 17 else 0
+        m10 = m10 >> (e10 - e) if e10 - e < 17 else 0
+        m01 = m01 >> (e01 - e) if e01 - e < 17 else 0
+        m11 = m11 >> (e11 - e) if e11 - e < 17 else 0
+        gxc = (_Q12 - ty) * (m10 - m00) + ty * (m11 - m01)   # per cell, Q12 [2**-e]
+        gyc = (_Q12 - tx) * (m01 - m00) + tx * (m11 - m10)
+        s = nshift(absmax(gxc, gyc), 14)
+        self.gx = (gxc >> s) * self.sx                      # < 2**28
+        self.gy = (gyc >> s) * self.sy
+        self.ge = self.se - 12 - e + s
+
+    # --- block-float accumulator ------------------------------------------------------------
+    def _acc(self, tx, ty, te):
+        """Add (tx, ty) * 2**te (|tx|, |ty| < 2**28) to the accumulator."""
+        if tx == 0 and ty == 0:
+            return
+        ax = self.ax
+        ay = self.ay
+        if ax == 0 and ay == 0:
+            self.ax = tx
+            self.ay = ty
+            self.ae = te
+            return
+        d = te - self.ae
+        if d > 0:
+            if d > 29:
+                ax = 0
+                ay = 0
+            else:
+                ax >>= d
+                ay >>= d
+            self.ae = te
+        elif d < 0:
+            if d < -29:
+                return
+            tx >>= -d
+            ty >>= -d
+        ax += tx
+        ay += ty
+        while ax >= _M28 or ax <= -_M28 or ay >= _M28 or ay <= -_M28:
+            ax >>= 1
+            ay >>= 1
+            self.ae += 1
+        self.ax = ax
+        self.ay = ay
+
+    def _charge(self, j, px, py):
+        """Add b_j * K_j at the config-frame point (px, py) [mm] to the accumulator."""
+        # K_j, accumulated in its own registers, then scaled by b_j
+        kx = 0
+        ky = 0
+        ke = 0
+        cx = self.cx[j]
+        cy = self.cy[j]
+        L2 = 2 * self.len_mm
+        W2 = 2 * self.wid_mm
+        for mx in (-1, 0, 1):
+            for sx in (1, -1):
+                dx = px - (sx * cx + mx * L2)
+                for my in (-1, 0, 1):
+                    for sy in (1, -1):
+                        dy = py - (sy * cy + my * W2)
+                        # normalise so max(|dx|, |dy|) is in [2**8, 2**9): shift q (signed)
+                        ndx = dx
+                        ndy = dy
+                        m = absmax(dx, dy)
+                        if m == 0:
+                            continue
+                        q = 0
+                        while m >= 512:
+                            m >>= 1
+                            q -= 1
+                        while m < 256:
+                            m <<= 1
+                            q += 1
+                        if q < 0:
+                            ndx = dx >> -q
+                            ndy = dy >> -q
+                        else:
+                            ndx = dx << q
+                            ndy = dy << q
+                        r2 = ndx * ndx + ndy * ndy              # < 2**19
+                        if sx * sy < 0:
+                            ndx = -ndx
+                            ndy = -ndy
+                        # (dx, dy) / r**2 = (tx, ty) * 2**(q - 20)
+                        tx = (ndx << 20) // r2 if ndx >= 0 else -((-ndx << 20) // r2)
+                        ty = (ndy << 20) // r2 if ndy >= 0 else -((-ndy << 20) // r2)
+                        te = q - 20
+                        # running block-float sum of the 36 image terms
+                        if kx == 0 and ky == 0:
+                            kx = tx
+                            ky = ty
+                            ke = te
+                        else:
+                            d = te - ke
+                            if d > 0:
+                                kx = kx >> d if d < 30 else 0
+                                ky = ky >> d if d < 30 else 0
+                                ke = te
+                            elif d < 0:
+                                tx = tx >> -d if d > -30 else 0
+                                ty = ty >> -d if d > -30 else 0
+                            kx += tx
+                            ky += ty
+        s = nshift(absmax(kx, ky), 14)
+        bm = self.bm[j]
+        self._acc((kx >> s) * bm, (ky >> s) * bm, ke + s + self.be[j])
+
+    def descent(self, x_um, y_um):
+        """Descent direction of F_N at a building-frame point [um] -> (dx, dy, de)."""
+        self._grad_v(x_um, y_um)
+        self.ax = 0
+        self.ay = 0
+        self.ae = 0
+        self._acc(self.gx, self.gy, self.ge)
+        n = self.n
+        if n:
+            px = (x_um - self.ox_um) // 1000
+            py = (y_um - self.oy_um) // 1000
+            for j in range(n):
+                self._charge(j, px, py)
+        self.dx = self.ax
+        self.dy = self.ay
+        self.de = self.ae
+
+    # --- charges -------------------------------------------------------------------------
+    def add_charge(self, x_um, y_um):
+        """A charge for the obstacle point (x, y) [um, building frame]: A_c from the policy.
+
+        Policy: b = kappa * rho * |grad v(p)| (A_c = 2*pi*kappa*rho*|grad A_N F0(p)|): the
+        charge's own pull-back at distance kappa*rho upstream balances the room field there, so
+        the stagnation point of the flow around the charge (a Rankine half-body) lies kappa*rho
+        before the obstacle point and the half-body encloses the disc of radius rho. A charge
+        on a grid node that already has one keeps the larger strength.
+
+        :return: 1 when a charge was added or strengthened, 0 otherwise
+        """
+        u = x_um - self.ox_um
+        w = y_um - self.oy_um
+        ci = (u + (self.hx >> 1)) // self.hx
+        cj = (w + (self.hy >> 1)) // self.hy
+        # strictly inside: a Green's-function charge on the boundary vanishes
+        if ci < 1:
+            ci = 1
+        elif ci > self.nx - 2:
+            ci = self.nx - 2
+        if cj < 1:
+            cj = 1
+        elif cj > self.ny - 2:
+            cj = self.ny - 2
+        self._grad_v(x_um, y_um)
+        gx = self.gx
+        gy = self.gy
+        s = nshift(absmax(gx, gy), 14)
+        g = isqrt((gx >> s) * (gx >> s) + (gy >> s) * (gy >> s))   # < 2**15
+        b = g * self.kr                                            # < 2**25
+        be = self.ge + s
+        if b <= 0:
+            return 0
+        while b >= 16384:
+            b >>= 1
+            be += 1
+        while b < 8192:
+            b <<= 1
+            be -= 1
+        for j in range(self.n):
+            if self.ci[j] == ci and self.cj[j] == cj:
+                if be > self.be[j] or (be == self.be[j] and b > self.bm[j]):
+                    self.bm[j] = b
+                    self.be[j] = be
+                    return 1
+                return 0
+        j = self.n
+        if j >= self.max_charges:
+            self.full += 1
+            return 0
+        self.ci[j] = ci
+        self.cj[j] = cj
+        self.cx[j] = (ci * self.hx) // 1000
+        self.cy[j] = (cj * self.hy) // 1000
+        self.bm[j] = b
+        self.be[j] = be
+        self.n = j + 1
+        return 1

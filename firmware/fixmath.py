@@ -1,0 +1,106 @@
+"""Integer maths for the control loop: angles, sine, arctangent, square root, shifts.
+
+Angles are binary angle units (BAM16): 65536 per turn, so wrapping is a mask. Sine and cosine
+are Q1.14 (16384 = 1.0). Every function takes and returns small ints only and allocates
+nothing; inputs are documented with the ranges that keep every intermediate below 2**30 (the
+small-int limit of 32-bit MicroPython ports).
+"""
+
+from firmware.luts import ATAN_BAM, SIN_Q14
+
+try:
+    from micropython import const
+except ImportError:
+    def const(x):
+        return x
+
+TURN = const(65536)         # BAM16 per turn
+HALF_TURN = const(32768)
+QUARTER_TURN = const(16384)
+ONE_Q14 = const(16384)
+
+
+def wrap(a):
+    """Wrap a BAM angle to [-32768, 32767]."""
+    return ((a + HALF_TURN) & 0xFFFF) - HALF_TURN
+
+
+def _lut(tab, idx, frac6):
+    """Linear interpolation in a u16 table: entry idx plus frac6/64 of the step to idx + 1."""
+    lo = tab[2 * idx] | (tab[2 * idx + 1] << 8)
+    if frac6 == 0:
+        return lo
+    hi = tab[2 * idx + 2] | (tab[2 * idx + 3] << 8)
+    return lo + (((hi - lo) * frac6 + 32) >> 6)
+
+
+def sin_q14(a):
+    """sin of a BAM angle (any int < 2**29 in magnitude), Q1.14; max error ~1e-4."""
+    a &= 0xFFFF
+    q = a >> 14
+    r = a & 0x3FFF
+    if q & 1:
+        r = QUARTER_TURN - r
+    s = _lut(SIN_Q14, r >> 6, r & 63) if r < QUARTER_TURN else ONE_Q14
+    return -s if q >= 2 else s
+
+
+def cos_q14(a):
+    return sin_q14(a + QUARTER_TURN)
+
+
+def atan2_bam(y, x):
+    """Angle of the vector (x, y) in BAM, [-32768, 32767]; |x|, |y| < 2**16.
+
+    Max error ~0.01 deg (table step 1/256 in slope with linear interpolation)."""
+    ax = -x if x < 0 else x
+    ay = -y if y < 0 else y
+    if ax == 0 and ay == 0:
+        return 0
+    if ax >= ay:
+        t = (ay << 14) // ax          # slope, Q14 in [0, 16384]
+        a = _lut(ATAN_BAM, t >> 6, t & 63) if t < 16384 else 8192
+    else:
+        t = (ax << 14) // ay
+        a = QUARTER_TURN - (_lut(ATAN_BAM, t >> 6, t & 63) if t < 16384 else 8192)
+    if x < 0:
+        a = HALF_TURN - a
+    if y < 0:
+        a = -a
+    return wrap(a)
+
+
+def isqrt(n):
+    """floor(sqrt(n)) for 0 <= n < 2**30, digit by digit."""
+    if n <= 0:
+        return 0
+    r = 0
+    bit = 1 << 28
+    while bit > n:
+        bit >>= 2
+    while bit:
+        if n >= r + bit:
+            n -= r + bit
+            r = (r >> 1) + bit
+        else:
+            r >>= 1
+        bit >>= 2
+    return r
+
+
+def nshift(m, bits):
+    """Right shift that brings the non-negative m below 2**bits (0 when already there)."""
+    s = 0
+    lim = 1 << bits
+    while m >= lim:
+        m >>= 1
+        s += 1
+    return s
+
+
+def absmax(x, y):
+    if x < 0:
+        x = -x
+    if y < 0:
+        y = -y
+    return x if x > y else y

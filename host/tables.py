@@ -1,0 +1,199 @@
+"""Build the table image for a floorplan: F0 for every (room, door), quantized, CRC-protected.
+
+The layout is defined in ``shared/tableformat.py``; this module only fills it. See
+docs/table-image.md for the format and why it is block floating point.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import zlib
+from dataclasses import dataclass
+from typing import Callable, Iterable
+
+import numpy as np
+
+from host import harmonic
+from host.errors import InputError
+from host.floorplan import Floorplan
+from shared import tableformat as tf
+
+DEFAULT_SPACING = 0.10   # m
+DEFAULT_TERMS = 500
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The configuration-space grid of one (room, door) table, in the building frame."""
+
+    room: str
+    door: str
+    side: str               # E, W, N, S
+    ox: float               # node (0, 0) [m]
+    oy: float
+    nx: int
+    ny: int
+    hx_um: int
+    hy_um: int
+    a: float                # door segment on the side, config frame [m]
+    b: float
+
+    @property
+    def L(self) -> float:   # config-space extents [m], exactly (nx - 1) * hx
+        return (self.nx - 1) * self.hx_um * 1e-6
+
+    @property
+    def W(self) -> float:
+        return (self.ny - 1) * self.hy_um * 1e-6
+
+    def xs(self) -> np.ndarray:
+        return np.arange(self.nx) * self.hx_um * 1e-6
+
+    def ys(self) -> np.ndarray:
+        return np.arange(self.ny) * self.hy_um * 1e-6
+
+
+def make_grid(fp: Floorplan, room_id: str, door_id: str, spacing: float = DEFAULT_SPACING) -> Grid:
+    """Lay the grid for (room, door): the room shrunk by the AGV radius, nodes on its edges.
+
+    :raises InputError: when the door's opening leaves no room for the AGV's centre
+    """
+    room = fp.room(room_id)
+    ds = fp.door_side(door_id, room_id)
+    r = fp.agv.radius
+    ox, oy = room.x + r, room.y + r
+    L, W = room.length - 2 * r, room.width - 2 * r
+    nx = max(3, round(L / spacing) + 1)
+    ny = max(3, round(W / spacing) + 1)
+    hx_um = round(L * 1e6 / (nx - 1))
+    hy_um = round(W * 1e6 / (ny - 1))
+    origin_along = oy if ds.wall in ("E", "W") else ox
+    a = ds.lo + r - origin_along
+    b = ds.hi - r - origin_along
+    if not b > a:
+        raise InputError(fp.source, f"doors.{door_id}", "the opening is too narrow for the AGV")
+    return Grid(room_id, door_id, ds.wall, ox, oy, nx, ny, hx_um, hy_um, a, b)
+
+
+def quantize(v: np.ndarray, source: str = "", what: str = "") -> tuple[np.ndarray, np.ndarray]:
+    """Block floating point (FMT_BFP16): per 8x8 block an exponent e, per node a u16 mantissa.
+
+    ``e`` is the largest value with ``max(v in block) * 2**e <= 65535``, so the largest node of
+    every block keeps 16 significant bits and the smallest non-zero ones 12 or more.
+
+    :return: (exponents (nby, nbx) uint8, mantissas (ny, nx) uint16)
+    :raises InputError: when a block's values are below 2**-240 (a room far too elongated)
+    """
+    ny, nx = v.shape
+    bs = 1 << tf.BLOCK_LOG2
+    nby, nbx = -(-ny // bs), -(-nx // bs)
+    exps = np.zeros((nby, nbx), np.uint8)
+    man = np.zeros((ny, nx), np.uint16)
+    for bj in range(nby):
+        for bi in range(nbx):
+            blk = v[bj * bs:(bj + 1) * bs, bi * bs:(bi + 1) * bs]
+            vmax = float(blk.max())
+            if vmax <= 0.0:
+                exps[bj, bi] = tf.MAX_EXPONENT
+                continue
+            e = math.floor(math.log2(65535.0 / vmax))
+            while vmax * 2.0 ** e > 65535.0:      # guard the floor against rounding
+                e -= 1
+            if e > tf.MAX_EXPONENT:
+                raise InputError(source, what, "the field falls below 2**-240 of the door value "
+                                 "here (a room this elongated needs splitting into shorter rooms)")
+            exps[bj, bi] = e
+            man[bj * bs:(bj + 1) * bs, bi * bs:(bi + 1) * bs] = np.rint(blk * 2.0 ** e)
+    return exps, man
+
+
+def dequantize(exps: np.ndarray, man: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`quantize` (float64), for tests and plots."""
+    bs = 1 << tf.BLOCK_LOG2
+    e = np.repeat(np.repeat(exps.astype(float), bs, 0), bs, 1)[: man.shape[0], : man.shape[1]]
+    return man.astype(float) * 2.0 ** -e
+
+
+def axis_scales(hx_um: int, hy_um: int) -> tuple[int, int, int]:
+    """(sx, sy, se) with 1/hx [1/m] = sx * 2**se, 1/hy = sy * 2**se, max(sx, sy) in [2**13, 2**14)."""
+    ix, iy = 1e6 / hx_um, 1e6 / hy_um
+    se = math.floor(math.log2(max(ix, iy))) - 13
+    sx, sy = round(ix * 2.0 ** -se), round(iy * 2.0 ** -se)
+    if max(sx, sy) >= 1 << 14:
+        se += 1
+        sx, sy = round(ix * 2.0 ** -se), round(iy * 2.0 ** -se)
+    return sx, sy, se
+
+
+@dataclass
+class BuiltTable:
+    grid: Grid
+    v: np.ndarray            # float64 node values (ny, nx)
+    exps: np.ndarray
+    man: np.ndarray
+
+
+def build_tables(fp: Floorplan, spacing: float = DEFAULT_SPACING, terms: int = DEFAULT_TERMS,
+                 progress: Callable[[Iterable], Iterable] | None = None) -> list[BuiltTable]:
+    """F0 for every (room, door) of the floorplan, in file order, quantized.
+
+    :param progress: wraps the list of (room, door) pairs, e.g. ``tqdm.tqdm``
+    :raises InputError: for a room/door the format cannot represent
+    """
+    pairs = [(room.id, ds.door) for room in fp.rooms for ds in fp.doors_of(room.id)]
+    out = []
+    for room_id, door_id in (progress(pairs) if progress else pairs):
+        g = make_grid(fp, room_id, door_id, spacing)
+        v = harmonic.node_values(g.side, g.L, g.W, g.a, g.b, g.nx, g.ny, terms)
+        exps, man = quantize(v, fp.source, f"rooms.{room_id} (door {door_id})")
+        out.append(BuiltTable(g, v, exps, man))
+    return out
+
+
+def _mm(x: float) -> int:
+    return int(round(x * 1000.0))
+
+
+def encode_image(fp: Floorplan, tables: list[BuiltTable], spacing: float = DEFAULT_SPACING) -> bytes:
+    """Serialise the floorplan and its tables into a version-1 image with its CRC-32."""
+    room_index = {r.id: k for k, r in enumerate(fp.rooms)}
+    door_index = {d.id: k for k, d in enumerate(fp.doors)}
+    names = b"".join(bytes([len(s.encode())]) + s.encode()
+                     for s in [r.id for r in fp.rooms] + [d.id for d in fp.doors])
+    head_len = (tf.FILE_LEN + tf.ROOM_LEN * len(fp.rooms) + tf.DOOR_LEN * len(fp.doors)
+                + tf.TABLE_LEN * len(tables))
+    names_off = head_len
+    off = names_off + len(names)
+    recs, payload = [], []
+    for t in tables:
+        g = t.grid
+        sx, sy, se = axis_scales(g.hx_um, g.hy_um)
+        exp_off = off
+        man_off = exp_off + t.exps.size
+        recs.append(struct.pack(
+            tf.TABLE_FMT, room_index[g.room], door_index[g.door], tf.FMT_BFP16, tf.BLOCK_LOG2,
+            g.nx, g.ny, _mm(g.ox), _mm(g.oy), g.hx_um, g.hy_um, sx, sy, se,
+            tf.SIDE_NAMES.index(g.side), 0, _mm(g.a), _mm(g.b), exp_off, man_off))
+        blob = t.exps.astype("<u1").tobytes() + t.man.astype("<u2").tobytes()
+        payload.append(blob)
+        off += len(blob)
+    total = off + 4
+    head = struct.pack(tf.FILE_FMT, tf.MAGIC, tf.VERSION, tf.FILE_LEN, len(fp.rooms),
+                       len(fp.doors), len(tables), _mm(fp.agv.radius), round(spacing * 1e6),
+                       names_off, total, 0)
+    rooms = b"".join(struct.pack(tf.ROOM_FMT, _mm(r.x), _mm(r.y), _mm(r.length), _mm(r.width))
+                     for r in fp.rooms)
+    doors = b"".join(
+        struct.pack(tf.DOOR_FMT, _mm(d.x), _mm(d.y), _mm(d.width), room_index[d.rooms[0]],
+                    room_index[d.rooms[1]] if len(d.rooms) > 1 else tf.NO_ROOM, 0)
+        for d in fp.doors)
+    body = head + rooms + doors + b"".join(recs) + names + b"".join(payload)
+    assert len(body) == total - 4
+    return body + struct.pack("<I", zlib.crc32(body) & 0xFFFFFFFF)
+
+
+def build_image(fp: Floorplan, spacing: float = DEFAULT_SPACING, terms: int = DEFAULT_TERMS,
+                progress=None) -> bytes:
+    """The whole pipeline: tables for every (room, door), then the image bytes."""
+    return encode_image(fp, build_tables(fp, spacing, terms, progress), spacing)

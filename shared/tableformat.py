@@ -1,0 +1,140 @@
+"""The table image: the bytes the host builds and the AGV keeps, written down once.
+
+Layout, version 1 (all little-endian; see docs/table-image.md for the why of each field)::
+
+    file header      32 bytes   FILE_FMT
+    room records     16 bytes each   ROOM_FMT   x_mm, y_mm, length_mm, width_mm (building frame)
+    door records     16 bytes each   DOOR_FMT   x_mm, y_mm, width_mm, room_a, room_b (0xFF: none)
+    table records    48 bytes each   TABLE_FMT  one per (room, door): the grid and where its data is
+    name table       u8 length + UTF-8 bytes, rooms first, then doors
+    payloads         per table: block exponents (u8, one per 8x8 block), then mantissas (u16 LE)
+    CRC-32           u32 over every byte before it (zlib/binascii polynomial)
+
+Number format ``FMT_BFP16`` (block floating point): the value of node (i, j) is
+``v = m[j*nx + i] * 2**-e[(j >> 3) * nbx + (i >> 3)]`` where ``v = F0 / u0`` lies in [0, 1]
+(``u0 < 0`` is the door potential, so ``F0 = u0 * v``), ``m`` is a u16 and ``e`` a u8. One
+exponent per block keeps 12 or more significant bits in every cell even where F0 has decayed
+to 1e-40 of ``u0`` at the far end of a corridor, which a plain Q16.16 table cannot (it would be 0).
+
+The parser is MicroPython-compatible (``struct`` at load time only, never in the control loop).
+"""
+
+import struct
+
+try:
+    from binascii import crc32
+except ImportError:  # pragma: no cover - every supported port has binascii.crc32
+    from zlib import crc32
+
+MAGIC = b"BGLA"
+VERSION = 1
+FILE_FMT = "<4sHHHHHHIIII"   # magic, version, header_len, n_rooms, n_doors, n_tables,
+#                              radius_mm, spacing_um, names_off, total_len, reserved(2)
+FILE_LEN = 32
+ROOM_FMT = "<iiii"
+ROOM_LEN = 16
+DOOR_FMT = "<iiiBBH"
+DOOR_LEN = 16
+TABLE_FMT = "<BBBBHHiiIIHHhBBiiII"
+# room, door, fmt, block_log2, nx, ny, ox_mm, oy_mm, hx_um, hy_um, sx, sy, se, door_side, pad,
+# door_lo_mm, door_hi_mm, exp_off, man_off
+TABLE_LEN = 48
+NO_ROOM = 0xFF
+FMT_BFP16 = 1
+BLOCK_LOG2 = 3
+MAX_EXPONENT = 255
+
+# door_side: which edge of the configuration-space grid holds the door segment
+SIDE_E = 0      # x = max (node i = nx - 1)
+SIDE_W = 1      # x = 0
+SIDE_N = 2      # y = max (node j = ny - 1)
+SIDE_S = 3      # y = 0
+SIDE_NAMES = ("E", "W", "N", "S")
+
+
+class ImageError(ValueError):
+    """A table image that must not be used: the reason says why."""
+
+
+class TableInfo:
+    """One (room, door) table as described by its record; positions in the building frame.
+
+    ``sx, sy, se``: 1 / hx [1/m] = sx * 2**se and 1 / hy [1/m] = sy * 2**se, with the larger
+    of sx, sy in [2**13, 2**14): the firmware turns per-cell differences into per-metre
+    gradients with one multiply per axis. ``door_lo_mm``/``door_hi_mm``: the door segment on
+    the ``door_side`` edge, relative to the grid origin, already shrunk by the AGV radius.
+    """
+
+    def __init__(self, rec):
+        (self.room, self.door, self.fmt, self.block_log2, self.nx, self.ny, self.ox_mm,
+         self.oy_mm, self.hx_um, self.hy_um, self.sx, self.sy, self.se, self.door_side, _,
+         self.door_lo_mm, self.door_hi_mm, self.exp_off, self.man_off) = rec
+        bs = 1 << self.block_log2
+        self.nbx = (self.nx + bs - 1) >> self.block_log2
+        self.nby = (self.ny + bs - 1) >> self.block_log2
+        # configuration-space extents [mm]
+        self.len_mm = (self.nx - 1) * self.hx_um // 1000
+        self.wid_mm = (self.ny - 1) * self.hy_um // 1000
+
+    def payload_len(self):
+        return self.nbx * self.nby + 2 * self.nx * self.ny
+
+
+class Image:
+    """A parsed, CRC-checked table image (the bytes stay where they are: flash or RAM)."""
+
+    def __init__(self, buf):
+        self.buf = buf
+        n = len(buf)
+        if n < FILE_LEN + 4:
+            raise ImageError("image too short (%d bytes)" % n)
+        (magic, version, header_len, n_rooms, n_doors, n_tables, radius_mm, spacing_um,
+         names_off, total_len, _) = struct.unpack_from(FILE_FMT, buf, 0)
+        if magic != MAGIC:
+            raise ImageError("not a bengala table image (bad magic)")
+        if version != VERSION:
+            raise ImageError("format version %d, this build reads version %d" % (version, VERSION))
+        if header_len != FILE_LEN or total_len != n:
+            raise ImageError("size mismatch: header says %d bytes, image has %d" % (total_len, n))
+        crc = struct.unpack_from("<I", buf, n - 4)[0]
+        if crc32(memoryview(buf)[: n - 4]) & 0xFFFFFFFF != crc:
+            raise ImageError("CRC-32 mismatch: the image is corrupt")
+        self.radius_mm = radius_mm
+        self.spacing_um = spacing_um
+        off = FILE_LEN
+        self.rooms = []
+        for _ in range(n_rooms):
+            self.rooms.append(struct.unpack_from(ROOM_FMT, buf, off))
+            off += ROOM_LEN
+        self.doors = []
+        for _ in range(n_doors):
+            x, y, w, ra, rb, _p = struct.unpack_from(DOOR_FMT, buf, off)
+            self.doors.append((x, y, w, ra, rb))
+            off += DOOR_LEN
+        self.tables = []
+        for _ in range(n_tables):
+            t = TableInfo(struct.unpack_from(TABLE_FMT, buf, off))
+            off += TABLE_LEN
+            if t.fmt != FMT_BFP16 or t.block_log2 != BLOCK_LOG2:
+                raise ImageError("table %d: unknown number format %d" % (len(self.tables), t.fmt))
+            if t.room >= n_rooms or t.door >= n_doors or t.nx < 3 or t.ny < 3:
+                raise ImageError("table %d: bad room, door or grid size" % len(self.tables))
+            if t.man_off + 2 * t.nx * t.ny > n - 4 or t.exp_off + t.nbx * t.nby > n - 4:
+                raise ImageError("table %d: payload runs past the end" % len(self.tables))
+            self.tables.append(t)
+        self.names = []
+        off = names_off
+        for _ in range(n_rooms + n_doors):
+            ln = buf[off]
+            self.names.append(bytes(buf[off + 1: off + 1 + ln]).decode())
+            off += 1 + ln
+        self.room_names = self.names[:n_rooms]
+        self.door_names = self.names[n_rooms:]
+
+    def find(self, room, door):
+        """Index of the table for (room index, door index), or -1."""
+        for k in range(len(self.tables)):
+            t = self.tables[k]
+            if t.room == room and t.door == door:
+                return k
+        return -1
