@@ -1,0 +1,29 @@
+"""The vehicle and planner settings the firmware runs with (integers, units in the names).
+
+Defaults are DESIGN.md section 6: a 0.25 m radius cylinder on a tricycle with a 0.40 m
+wheelbase, 0.5 m/s, +-80 deg steering, 7 IR sensors over +-45 deg reading 0.10-0.80 m, charges
+from readings within 0.40 m, a 20 ms control period. The host builds one from the floorplan's
+[agv] table (``sim.nodes.firmware_config``); on a board it is this file's defaults.
+"""
+
+
+class Config:
+    def __init__(self):
+        self.radius_mm = 250            # body radius [mm]
+        self.wheelbase_mm = 400         # rear axle to front wheel [mm]
+        self.offset_mm = 200            # rear axle to body centre [mm] (centre midway)
+        self.max_speed_mm_s = 500       # front-wheel speed limit [mm/s]
+        self.min_speed_mm_s = 60        # creeping speed while turning hard [mm/s]
+        self.max_steer_cdeg = 8000      # steering limit [0.01 deg]
+        self.sensors = 7                # IR sensors, evenly over the fan
+        self.fan_bam = 16384            # total fan width [1/65536 turn] (90 deg)
+        self.range_max_mm = 800         # readings beyond are "no echo" [mm]
+        self.reach_mm = 400             # readings up to this range are obstacle points [mm]
+        self.slow_mm = 600              # full speed only when every reading is beyond [mm]
+        self.wall_tol_mm = 60           # obstacle points this close to a known wall are the wall
+        self.kappa_q8 = 384             # charge strength factor kappa, Q8 (1.5)
+        self.guard_mm = 300             # rho: radius to keep clear around an obstacle point
+        self.arrive_mm = 20             # door reached within this distance of its segment [mm]
+        self.max_charges = 64
+        self.period_ms = 20
+        self.steer_gain_q8 = 256        # steering angle per heading error, Q8 (1.0)

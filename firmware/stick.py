@@ -1,0 +1,55 @@
+"""The electronic stick: IR ranges in, the nearest obstacle point out (building frame).
+
+Sensor i of n looks along heading + alpha_i, alpha_i spread evenly over the fan, and is
+mounted on the body's rim, so a reading r puts the obstacle point at R + r from the centre.
+Like a blind walker's cane, only the nearest touch counts: one point per control step.
+"""
+
+from firmware.fixmath import cos_q14, sin_q14
+from shared.protocol import IR_MM_PER_UNIT, IR_NO_ECHO
+
+
+class Stick:
+    def __init__(self, cfg):
+        self.n = cfg.sensors
+        self.radius_mm = cfg.radius_mm
+        self.reach_mm = cfg.reach_mm
+        self.range_max_mm = cfg.range_max_mm
+        self.alpha = [0] * self.n                      # mounting angles [BAM]
+        for i in range(self.n):
+            if self.n == 1:
+                self.alpha[i] = 0
+            else:
+                self.alpha[i] = -(cfg.fan_bam >> 1) + (cfg.fan_bam * i) // (self.n - 1)
+        self.range_mm = [0] * self.n                   # latest readings [mm]; -1 = no echo
+        self.fresh = 0
+        self.nearest_mm = -1                           # nearest reading this step [mm], -1 none
+        self.px_um = 0                                 # nearest obstacle point [um]
+        self.py_um = 0
+        self.hit = 0                                   # 1 when (px, py) is valid and within reach
+
+    def on_frame(self, data):
+        """IR_RANGES payload: one u8 per sensor in 4 mm units, 0xFF = no echo."""
+        for i in range(self.n):
+            r = data[i]
+            self.range_mm[i] = -1 if r == IR_NO_ECHO else r * IR_MM_PER_UNIT
+        self.fresh = 1
+
+    def sense(self, x_um, y_um, heading_bam):
+        """Nearest reading, and its obstacle point when within reach."""
+        best = -1
+        bi = 0
+        for i in range(self.n):
+            r = self.range_mm[i]
+            if r >= 0 and (best < 0 or r < best):
+                best = r
+                bi = i
+        self.nearest_mm = best
+        self.hit = 0
+        if best >= 0 and best <= self.reach_mm:
+            d = self.radius_mm + best                  # centre to obstacle point [mm]
+            a = heading_bam + self.alpha[bi]
+            self.px_um = x_um + ((d * cos_q14(a)) >> 14) * 1000
+            self.py_um = y_um + ((d * sin_q14(a)) >> 14) * 1000
+            self.hit = 1
+        self.fresh = 0
