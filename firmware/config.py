@@ -13,7 +13,7 @@ class Config:
         self.wheelbase_mm = 400         # rear axle to front wheel [mm]
         self.offset_mm = 200            # rear axle to body centre [mm] (centre midway)
         self.max_speed_mm_s = 500       # front-wheel speed limit [mm/s]
-        self.min_speed_mm_s = 60        # creeping speed while turning hard [mm/s]
+        self.min_speed_mm_s = 120       # creeping speed while turning hard [mm/s]
         self.max_steer_cdeg = 8000      # steering limit [0.01 deg]
         self.sensors = 7                # IR sensors, evenly over the fan
         self.fan_bam = 16384            # total fan width [1/65536 turn] (90 deg)

@@ -16,7 +16,7 @@ allocates after ``__init__``: results are written to attributes (returning a tup
 allocate), and charges live in lists allocated once.
 """
 
-from firmware.fixmath import absmax, isqrt, nshift
+from firmware.fixmath import absmax, isqrt, log2_q16, nshift
 
 try:
     from micropython import const
@@ -26,6 +26,7 @@ except ImportError:
 
 _M28 = const(1 << 28)
 _Q12 = const(4096)
+_LN2_2000 = const(23258)       # ln(2)/2000 = 23258 * 2**-26: charge value per (b * S)
 
 
 class Field:
@@ -42,6 +43,7 @@ class Field:
         self.image = image
         self.max_charges = max_charges
         self.kr = (kappa_q8 * rho_mm) >> 8          # kappa * rho [mm], Q0
+        self.rho_mm = rho_mm
         self.ci = [0] * max_charges                 # grid node of charge j (x index)
         self.cj = [0] * max_charges                 # grid node of charge j (y index)
         self.cx = [0] * max_charges                 # charge position [mm], config frame
@@ -50,6 +52,9 @@ class Field:
         self.be = [0] * max_charges                 # strength b_j exponent
         self.n = 0
         self.full = 0                               # detections dropped for lack of room
+        self.scaled = 0                             # times the budget rescaled the charges
+        self.vm = 0                                 # v at the last _value_v point: vm * 2**ve
+        self.ve = 0
         # accumulator registers (block float vector)
         self.ax = 0
         self.ay = 0
@@ -85,8 +90,11 @@ class Field:
         self.se = t.se
         self.eoff = t.exp_off
         self.moff = t.man_off
+        self.door_lo = t.door_lo_mm * 1000           # door segment along its edge [um]
+        self.door_hi = t.door_hi_mm * 1000
         self.n = 0
         self.full = 0
+        self.scaled = 0
 
     # --- F0 -------------------------------------------------------------------------------
     def _grad_v(self, x_um, y_um):
@@ -146,6 +154,109 @@ class Field:
         self.gx = (gxc >> s) * self.sx                      # < 2**28
         self.gy = (gyc >> s) * self.sy
         self.ge = self.se - 12 - e + s
+
+    def _value_v(self, x_um, y_um):
+        """v at a building-frame point [um], bilinear -> self.vm * 2**self.ve (vm < 2**16)."""
+        b = self.buf
+        u = x_um - self.ox_um
+        if u < 0:
+            u = 0
+        elif u > self.ux_max:
+            u = self.ux_max
+        w = y_um - self.oy_um
+        if w < 0:
+            w = 0
+        elif w > self.uy_max:
+            w = self.uy_max
+        nx = self.nx
+        i = u // self.hx
+        if i > nx - 2:
+            i = nx - 2
+        j = w // self.hy
+        if j > self.ny - 2:
+            j = self.ny - 2
+        tx = ((u - i * self.hx) << 12) // self.hx
+        ty = ((w - j * self.hy) << 12) // self.hy
+        k = self.moff + 2 * (j * nx + i)
+        m00 = b[k] | (b[k + 1] << 8)
+        m10 = b[k + 2] | (b[k + 3] << 8)
+        k += 2 * nx
+        m01 = b[k] | (b[k + 1] << 8)
+        m11 = b[k + 2] | (b[k + 3] << 8)
+        r0 = self.eoff + (j >> 3) * self.nbx
+        r1 = self.eoff + ((j + 1) >> 3) * self.nbx
+        e00 = b[r0 + (i >> 3)]
+        e10 = b[r0 + ((i + 1) >> 3)]
+        e01 = b[r1 + (i >> 3)]
+        e11 = b[r1 + ((i + 1) >> 3)]
+        e = e00
+        if e10 < e:
+            e = e10
+        if e01 < e:
+            e = e01
+        if e11 < e:
+            e = e11
+        m00 = m00 >> (e00 - e) if e00 - e < 17 else 0
+        m10 = m10 >> (e10 - e) if e10 - e < 17 else 0
+        m01 = m01 >> (e01 - e) if e01 - e < 17 else 0
+        m11 = m11 >> (e11 - e) if e11 - e < 17 else 0
+        lo = ((_Q12 - tx) * m00 + tx * m10) >> 12
+        hi = ((_Q12 - tx) * m01 + tx * m11) >> 12
+        self.vm = ((_Q12 - ty) * lo + ty * hi) >> 12
+        self.ve = -e
+
+    def _charge_s(self, j, px, py):
+        """S_j = sum_i s_i log2(|p - c_ij|**2 [mm**2]) in Q16 at the config-frame point [mm].
+
+        The value of charge j there is -(ln 2 / 2000) * b_j * S_j * 2**-16 (G_j >= 0, S_j <= 0).
+        """
+        cx = self.cx[j]
+        cy = self.cy[j]
+        L2 = 2 * self.len_mm
+        W2 = 2 * self.wid_mm
+        acc = 0
+        for mx in (-1, 0, 1):
+            for sx in (1, -1):
+                dx = px - (sx * cx + mx * L2)
+                for my in (-1, 0, 1):
+                    for sy in (1, -1):
+                        dy = py - (sy * cy + my * W2)
+                        m = absmax(dx, dy)
+                        if m == 0:
+                            continue
+                        q = 0
+                        while m >= 512:
+                            m >>= 1
+                            q -= 1
+                        while m < 256:
+                            m <<= 1
+                            q += 1
+                        if q < 0:
+                            ndx = dx >> -q
+                            ndy = dy >> -q
+                        else:
+                            ndx = dx << q
+                            ndy = dy << q
+                        lg = log2_q16(ndx * ndx + ndy * ndy) - (q << 17)
+                        if sx * sy > 0:
+                            acc += lg
+                        else:
+                            acc -= lg
+        return acc
+
+    def _charges_value(self, x_um, y_um):
+        """Sum of the charges' values at a point -> accumulator (ax * 2**ae), ax >= 0."""
+        self.ax = 0
+        self.ay = 0
+        self.ae = 0
+        px = (x_um - self.ox_um) // 1000
+        py = (y_um - self.oy_um) // 1000
+        for j in range(self.n):
+            sj = -self._charge_s(j, px, py)
+            if sj <= 0:
+                continue
+            s = nshift(sj, 14)
+            self._acc((((sj >> s) * self.bm[j]) >> 14) * _LN2_2000, 0, self.be[j] + s - 28)
 
     # --- block-float accumulator ------------------------------------------------------------
     def _acc(self, tx, ty, te):
@@ -258,12 +369,53 @@ class Field:
             py = (y_um - self.oy_um) // 1000
             for j in range(n):
                 self._charge(j, px, py)
-        self.dx = self.ax
-        self.dy = self.ay
+        dx = self.ax
+        dy = self.ay
+        # never point out of the configuration space: within one cell of an edge, drop the
+        # outward component (the field is 0 on the walls, but with charges near a wall the
+        # robot's own value may be positive; the door segment is left open)
+        u = x_um - self.ox_um
+        w = y_um - self.oy_um
+        side = self.t.door_side
+        if u < self.hx and dx < 0 and not (side == 1 and self._in_door(w)):
+            dx = 0
+        elif u > self.ux_max - self.hx and dx > 0 and not (side == 0 and self._in_door(w)):
+            dx = 0
+        if w < self.hy and dy < 0 and not (side == 3 and self._in_door(u)):
+            dy = 0
+        elif w > self.uy_max - self.hy and dy > 0 and not (side == 2 and self._in_door(u)):
+            dy = 0
+        self.dx = dx
+        self.dy = dy
         self.de = self.ae
 
+    def _in_door(self, a_um):
+        return a_um >= self.door_lo and a_um <= self.door_hi
+
+    def covered(self, x_um, y_um, rx_um, ry_um):
+        """True when the field already turns the robot away before the obstacle point.
+
+        Test point g: the guard radius rho from the obstacle point (x, y) toward the robot at
+        (rx, ry). If the descent at g does not lead toward the obstacle point, the charges in
+        place already guard it and a new one would only pile up potential.
+        """
+        nx = x_um - rx_um
+        ny = y_um - ry_um
+        s = nshift(absmax(nx, ny), 14)
+        nx >>= s
+        ny >>= s
+        d = isqrt(nx * nx + ny * ny)
+        if d == 0:
+            return False
+        # g = p - rho * n / |n|    [um]
+        gx = x_um - (self.rho_mm * 1000 // d) * nx
+        gy = y_um - (self.rho_mm * 1000 // d) * ny
+        self.descent(gx, gy)
+        s = nshift(absmax(self.dx, self.dy), 14)
+        return (self.dx >> s) * nx + (self.dy >> s) * ny <= 0
+
     # --- charges -------------------------------------------------------------------------
-    def add_charge(self, x_um, y_um):
+    def add_charge(self, x_um, y_um, rx_um, ry_um):
         """A charge for the obstacle point (x, y) [um, building frame]: A_c from the policy.
 
         Policy: b = kappa * rho * |grad v(p)| (A_c = 2*pi*kappa*rho*|grad A_N F0(p)|): the
@@ -307,6 +459,7 @@ class Field:
                 if be > self.be[j] or (be == self.be[j] and b > self.bm[j]):
                     self.bm[j] = b
                     self.be[j] = be
+                    self._budget(rx_um, ry_um)
                     return 1
                 return 0
         j = self.n
@@ -320,4 +473,49 @@ class Field:
         self.bm[j] = b
         self.be[j] = be
         self.n = j + 1
+        self._budget(rx_um, ry_um)
         return 1
+
+    def _budget(self, rx_um, ry_um):
+        """Keep F_N at the robot below -v/4 (the paper's A_N growing with the charges).
+
+        The walls are at 0 and F_N decreases along the robot's descent, so while F_N(robot) < 0
+        no wall is ever downhill of it. When the charges' value C at the robot exceeds 3/4 of
+        v(robot), every charge is scaled by (3/4) v / C, which is A_N growing by C / (3/4 v).
+        """
+        self._charges_value(rx_um, ry_um)
+        cm = self.ax
+        ce = self.ae
+        if cm <= 0:
+            return
+        self._value_v(rx_um, ry_um)
+        lm = self.vm * 3                           # (3/4) v = lm * 2**le
+        le = self.ve - 2
+        if lm <= 0:
+            return
+        # normalise both to [2**13, 2**14)
+        while cm >= 16384:
+            cm >>= 1
+            ce += 1
+        while cm < 8192:
+            cm <<= 1
+            ce -= 1
+        while lm >= 16384:
+            lm >>= 1
+            le += 1
+        while lm < 8192:
+            lm <<= 1
+            le -= 1
+        if ce < le or (ce == le and cm <= lm):
+            return
+        sm = (lm << 14) // cm                      # scale = sm * 2**se, sm in (2**13, 2**15)
+        se = le - ce - 14
+        for k in range(self.n):
+            m = self.bm[k] * sm                    # < 2**29
+            e = self.be[k] + se
+            while m >= 16384:
+                m >>= 1
+                e += 1
+            self.bm[k] = m
+            self.be[k] = e
+        self.scaled += 1

@@ -6,7 +6,7 @@ nothing; inputs are documented with the ranges that keep every intermediate belo
 small-int limit of 32-bit MicroPython ports).
 """
 
-from firmware.luts import ATAN_BAM, SIN_Q14
+from firmware.luts import ATAN_BAM, LOG2_Q15, SIN_Q14
 
 try:
     from micropython import const
@@ -104,3 +104,20 @@ def absmax(x, y):
     if y < 0:
         y = -y
     return x if x > y else y
+
+
+def log2_q16(n):
+    """log2(n) in Q16 for 1 <= n < 2**30 (0 for n < 1); max error ~2e-5."""
+    if n < 1:
+        return 0
+    k = 0
+    m = n
+    while m >= 2:
+        m >>= 1
+        k += 1
+    # mantissa as 16 fraction bits of n / 2**k - 1
+    if k >= 16:
+        f = (n >> (k - 16)) - 65536
+    else:
+        f = (n << (16 - k)) - 65536
+    return (k << 16) + 2 * _lut(LOG2_Q15, f >> 8, (f & 255) >> 2)

@@ -122,7 +122,8 @@ class Planner:
                 px = st.px_um
                 py = st.py_um
                 if px > self.wx0 and px < self.wx1 and py > self.wy0 and py < self.wy1:
-                    self.charges_added += self.field.add_charge(px, py)
+                    if not self.field.covered(px, py, x, y):
+                        self.charges_added += self.field.add_charge(px, py, x, y)
             if self._arrived(x, y):
                 self.state = P.STATE_ARRIVED
         if self.state == P.STATE_DRIVING:

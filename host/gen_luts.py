@@ -22,6 +22,11 @@ def atan_bam() -> list[int]:
     return [round(math.atan(k / N) * 65536 / (2 * math.pi)) for k in range(N + 1)]
 
 
+def log2_q15() -> list[int]:
+    """log2(1 + k/N) in Q15, k = 0..N (32768 = 1.0)."""
+    return [round(math.log2(1 + k / N) * 32768) for k in range(N + 1)]
+
+
 def _bytes_literal(values: list[int]) -> str:
     raw = b"".join(v.to_bytes(2, "little") for v in values)
     lines = []
@@ -36,7 +41,9 @@ def render() -> str:
         "# sin(k/256 * 90 deg), k = 0..256 [Q1.14]\n"
         f"SIN_Q14 = {_bytes_literal(sin_q14())}\n\n"
         "# atan(k/256), k = 0..256 [1/65536 turn]\n"
-        f"ATAN_BAM = {_bytes_literal(atan_bam())}\n"
+        f"ATAN_BAM = {_bytes_literal(atan_bam())}\n\n"
+        "# log2(1 + k/256), k = 0..256 [Q15]\n"
+        f"LOG2_Q15 = {_bytes_literal(log2_q15())}\n"
     )
 
 

@@ -1,0 +1,197 @@
+"""Run a scenario: the firmware planner and the emulated nodes in lockstep on a CAN bus.
+
+Every period: the simulator sends SYNC; the drive and the IR stick answer with their frames;
+the planner (the firmware's own code, through its CPython HAL) steps and sends MOTOR_CMD; the
+drive takes it; the body moves for one period. Everything travels as CAN frames through
+python-can's ``virtual`` interface, and the order of events is fixed, so a run is
+deterministic and runs as fast as the CPU allows.
+"""
+
+from __future__ import annotations
+
+import math
+import uuid
+from dataclasses import dataclass, field
+
+import can
+import numpy as np
+
+from firmware.hal_cpython import CanHal
+from firmware.planner import Planner
+from host.tables import build_image
+from shared import protocol as P
+from shared.tableformat import Image
+from sim.nodes import DriveNode, IrNode, firmware_config
+from sim.scenario import Circle, Scenario
+from sim.vehicle import Body
+from sim.world import World, room_walls
+
+DOOR_REACH_TOL = 0.06     # the true centre within R + this of the door's wall line [m]
+STALL_WINDOW_S = 20.0     # no 5 cm of progress in this long: stalled
+STALL_MOVE_M = 0.05
+
+
+@dataclass
+class OrderResult:
+    door: str
+    reached: bool = False
+    time_s: float = 0.0
+    path_length_m: float = 0.0
+    collisions: int = 0
+    min_clearance_m: float = math.inf
+    charges: int = 0
+    outcome: str = "not started"     # reached | timeout | stalled | fault | not started
+
+    def as_dict(self) -> dict:
+        d = dict(self.__dict__)
+        d["min_clearance_m"] = None if math.isinf(self.min_clearance_m) else self.min_clearance_m
+        return d
+
+
+@dataclass
+class RunResult:
+    orders: list[OrderResult]
+    trajectory: np.ndarray                 # (n, 4): t, x, y, heading (true)
+    estimate: np.ndarray                   # (n, 3): x, y, heading as the firmware believes
+    charges: list[tuple[str, float, float, float]] = field(default_factory=list)
+    #                                      # (room, x, y, strength b) in the building frame
+    frames: int = 0
+
+    @property
+    def reached_all(self) -> bool:
+        return all(o.reached for o in self.orders)
+
+    @property
+    def collisions(self) -> int:
+        return sum(o.collisions for o in self.orders)
+
+    def as_dict(self) -> dict:
+        return {"orders": [o.as_dict() for o in self.orders], "reached_all": self.reached_all,
+                "collisions": self.collisions, "frames": self.frames,
+                "charges": [{"room": r, "x": x, "y": y, "strength": b}
+                            for r, x, y, b in self.charges]}
+
+
+def make_world(scn: Scenario) -> World:
+    fp = scn.floorplan
+    walls = room_walls([(r.x, r.y, r.length, r.width) for r in fp.rooms],
+                       [(d.x, d.y, d.width) for d in fp.doors])
+    circles = [(o.x, o.y, o.r) for o in scn.obstacles if isinstance(o, Circle)]
+    polys = [list(o.points) for o in scn.obstacles if not isinstance(o, Circle)]
+    return World(walls, circles, polys)
+
+
+def _door_distance(fp, door_id: str, room_id: str, x: float, y: float) -> tuple[float, bool]:
+    """Distance of the centre from the door's wall line, and whether it is within the opening."""
+    ds = fp.door_side(door_id, room_id)
+    room = fp.room(room_id)
+    if ds.wall in ("E", "W"):
+        line = room.x + room.length if ds.wall == "E" else room.x
+        return abs(x - line), ds.lo <= y <= ds.hi
+    line = room.y + room.width if ds.wall == "N" else room.y
+    return abs(y - line), ds.lo <= x <= ds.hi
+
+
+def run_scenario(scn: Scenario, image: bytes | None = None, record_frames: bool = False,
+                 progress=None) -> RunResult:
+    """Drive the scenario's orders one after another; returns per-order results and traces.
+
+    :param image: prebuilt table image for the scenario's floorplan (built here if None)
+    :param progress: optional callable(t_s) called every simulated second
+    """
+    fp = scn.floorplan
+    agv = fp.agv
+    img = Image(image if image is not None else build_image(fp))
+    cfg = firmware_config(agv)
+    planner = Planner(img, cfg)
+    world = make_world(scn)
+    body = Body(scn.start.x, scn.start.y, math.radians(scn.start.heading_deg),
+                wheelbase=agv.wheelbase, offset=agv.wheelbase / 2)
+    rng = np.random.default_rng(scn.sim.seed)
+    channel = "bengala-" + uuid.uuid4().hex
+    buses = [can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+             for _ in range(4)]
+    sim_bus, drive_bus, ir_bus, fw_bus = buses
+    drive = DriveNode(drive_bus, body, agv)
+    ir = IrNode(ir_bus, body, world, agv, scn.sim.sensor_noise_m, rng)
+    hal = CanHal(fw_bus, planner)
+    planner.set_pose(round(body.x * 1e6), round(body.y * 1e6),
+                     round(body.heading / (2 * math.pi) * 65536))
+    room_index = {r.id: k for k, r in enumerate(fp.rooms)}
+    door_index = {d.id: k for k, d in enumerate(fp.doors)}
+    dt = agv.period_s
+    t = 0.0
+    steps = 0
+    frames = 0
+    traj = [(0.0, body.x, body.y, body.heading)]
+    est = [(body.x, body.y, body.heading)]
+    results = [OrderResult(o.door) for o in scn.orders]
+    charges: list[tuple[str, float, float, float]] = []
+    room = scn.start.room
+    sync = bytearray(1)
+    try:
+        for res, order in zip(results, scn.orders):
+            if not planner.go_door(room_index[room], door_index[order.door]):
+                res.outcome = "fault"
+                break
+            t_start = t
+            in_collision = False
+            last_x, last_y = body.x, body.y
+            anchor = (t, body.x, body.y)
+            while True:
+                if t >= scn.sim.time_limit_s:
+                    res.outcome = "timeout"
+                    break
+                sync[0] = steps & 0xFF
+                sim_bus.send(can.Message(arbitration_id=P.SYNC_ID, data=bytes(sync),
+                                         is_extended_id=False))
+                drive.service()
+                ir.service()
+                hal.service(record=record_frames)
+                drive.service()
+                frames += 4
+                drive.advance(dt)
+                steps += 1
+                t = steps * dt
+                # ground truth bookkeeping
+                clr = world.segment_clearance(last_x, last_y, body.x, body.y) - agv.radius
+                res.min_clearance_m = min(res.min_clearance_m, clr)
+                if clr < 0 and not in_collision:
+                    res.collisions += 1
+                in_collision = clr < 0
+                res.path_length_m += math.hypot(body.x - last_x, body.y - last_y)
+                last_x, last_y = body.x, body.y
+                traj.append((t, body.x, body.y, body.heading))
+                o = planner.odo
+                est.append((o.x_um * 1e-6, o.y_um * 1e-6, o.heading() * 2 * math.pi / 65536))
+                if progress and steps % round(1 / dt) == 0:
+                    progress(t)
+                if planner.state == P.STATE_ARRIVED:
+                    dist, within = _door_distance(fp, order.door, room, body.x, body.y)
+                    res.reached = within and dist <= agv.radius + DOOR_REACH_TOL
+                    res.outcome = "reached" if res.reached else "missed"
+                    break
+                if math.hypot(body.x - anchor[1], body.y - anchor[2]) > STALL_MOVE_M:
+                    anchor = (t, body.x, body.y)
+                elif t - anchor[0] > STALL_WINDOW_S:
+                    res.outcome = "stalled"
+                    break
+            res.time_s = t - t_start
+            f = planner.field
+            res.charges = f.n
+            tab = img.tables[f.k]
+            for j in range(f.n):
+                charges.append((room, tab.ox_mm / 1000 + f.cx[j] / 1000,
+                                tab.oy_mm / 1000 + f.cy[j] / 1000,
+                                f.bm[j] * 2.0 ** f.be[j]))
+            if not res.reached:
+                break
+            door = fp.door(order.door)
+            others = [r for r in door.rooms if r != room]
+            if not others:
+                break
+            room = others[0]
+    finally:
+        for b in buses:
+            b.shutdown()
+    return RunResult(results, np.array(traj), np.array(est), charges, frames)
