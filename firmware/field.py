@@ -44,6 +44,7 @@ class Field:
         self.max_charges = max_charges
         self.kr = (kappa_q8 * rho_mm) >> 8          # kappa * rho [mm], Q0
         self.rho_mm = rho_mm
+        self.budget = 1                             # 1: keep F_N(robot) < 0 by scaling charges
         self.ci = [0] * max_charges                 # grid node of charge j (x index)
         self.cj = [0] * max_charges                 # grid node of charge j (y index)
         self.cx = [0] * max_charges                 # charge position [mm], config frame
@@ -459,7 +460,8 @@ class Field:
                 if be > self.be[j] or (be == self.be[j] and b > self.bm[j]):
                     self.bm[j] = b
                     self.be[j] = be
-                    self._budget(rx_um, ry_um)
+                    if self.budget:
+                        self._budget(rx_um, ry_um)
                     return 1
                 return 0
         j = self.n
@@ -473,7 +475,8 @@ class Field:
         self.bm[j] = b
         self.be[j] = be
         self.n = j + 1
-        self._budget(rx_um, ry_um)
+        if self.budget:
+            self._budget(rx_um, ry_um)
         return 1
 
     def _budget(self, rx_um, ry_um):
