@@ -53,7 +53,8 @@ class Field:
         self.be = [0] * max_charges                 # strength b_j exponent
         self.n = 0
         self.full = 0                               # detections dropped for lack of room
-        self.scaled = 0                             # times the budget rescaled the charges
+        self.wm = 8192                              # charge weight 1/A_N = wm * 2**we
+        self.we = -13
         self.vm = 0                                 # v at the last _value_v point: vm * 2**ve
         self.ve = 0
         # accumulator registers (block float vector)
@@ -95,7 +96,8 @@ class Field:
         self.door_hi = t.door_hi_mm * 1000
         self.n = 0
         self.full = 0
-        self.scaled = 0
+        self.wm = 8192
+        self.we = -13
 
     # --- F0 -------------------------------------------------------------------------------
     def _grad_v(self, x_um, y_um):
@@ -355,7 +357,9 @@ class Field:
                             ky += ty
         s = nshift(absmax(kx, ky), 14)
         bm = self.bm[j]
-        self._acc((kx >> s) * bm, (ky >> s) * bm, ke + s + self.be[j])
+        wm = self.wm
+        self._acc((((kx >> s) * bm) >> 14) * wm, (((ky >> s) * bm) >> 14) * wm,
+                  ke + s + self.be[j] + 14 + self.we)
 
     def descent(self, x_um, y_um):
         """Descent direction of F_N at a building-frame point [um] -> (dx, dy, de)."""
@@ -460,8 +464,6 @@ class Field:
                 if be > self.be[j] or (be == self.be[j] and b > self.bm[j]):
                     self.bm[j] = b
                     self.be[j] = be
-                    if self.budget:
-                        self._budget(rx_um, ry_um)
                     return 1
                 return 0
         j = self.n
@@ -475,17 +477,21 @@ class Field:
         self.bm[j] = b
         self.be[j] = be
         self.n = j + 1
-        if self.budget:
-            self._budget(rx_um, ry_um)
         return 1
 
-    def _budget(self, rx_um, ry_um):
-        """Keep F_N at the robot below -v/4 (the paper's A_N growing with the charges).
+    def set_scale(self, rx_um, ry_um):
+        """A_N for this step, from the robot's position: the charges' weight 1/A_N -> (wm, we).
 
-        The walls are at 0 and F_N decreases along the robot's descent, so while F_N(robot) < 0
-        no wall is ever downhill of it. When the charges' value C at the robot exceeds 3/4 of
-        v(robot), every charge is scaled by (3/4) v / C, which is A_N growing by C / (3/4 v).
+        A_N = max(1, C / (3/4 v)) where C is the charges' value and v the room field's at the
+        robot, so F_N(robot) <= -A_N v / 4 < 0: the robot is never inside the region where the
+        charges outweigh the room field, and no wall (F_N = 0) is ever below it. This is the
+        paper's "A_N grows with the charges", computed afresh each step rather than
+        accumulated, so charges far behind the robot do not erode the ones in front of it.
         """
+        self.wm = 8192                             # 1 / A_N = wm * 2**we; 1.0 to start
+        self.we = -13
+        if self.n == 0 or not self.budget:
+            return
         self._charges_value(rx_um, ry_um)
         cm = self.ax
         ce = self.ae
@@ -496,8 +502,7 @@ class Field:
         le = self.ve - 2
         if lm <= 0:
             return
-        # normalise both to [2**13, 2**14)
-        while cm >= 16384:
+        while cm >= 16384:                         # both to [2**13, 2**14)
             cm >>= 1
             ce += 1
         while cm < 8192:
@@ -511,14 +516,10 @@ class Field:
             le -= 1
         if ce < le or (ce == le and cm <= lm):
             return
-        sm = (lm << 14) // cm                      # scale = sm * 2**se, sm in (2**13, 2**15)
-        se = le - ce - 14
-        for k in range(self.n):
-            m = self.bm[k] * sm                    # < 2**29
-            e = self.be[k] + se
-            while m >= 16384:
-                m >>= 1
-                e += 1
-            self.bm[k] = m
-            self.be[k] = e
-        self.scaled += 1
+        m = (lm << 14) // cm                       # in (2**13, 2**15)
+        e = le - ce - 14
+        if m >= 16384:
+            m >>= 1
+            e += 1
+        self.wm = m
+        self.we = e

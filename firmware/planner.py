@@ -118,6 +118,7 @@ class Planner:
         st = self.stick
         st.sense(x, y, th)
         if self.state == P.STATE_DRIVING:
+            self.field.set_scale(x, y)
             if st.hit:
                 px = st.px_um
                 py = st.py_um
