@@ -25,5 +25,12 @@ class Config:
         self.guard_mm = 300             # rho: radius to keep clear around an obstacle point
         self.arrive_mm = 20             # door reached within this distance of its segment [mm]
         self.max_charges = 64
+        # the stick as protective field: a reading this close inside the front cone makes the
+        # AGV back off straight until every reading there is beyond clear_mm (or back_max_mm)
+        self.front_bam = 2731           # half-width of the front cone [1/65536 turn] (15 deg)
+        self.stop_mm = 120              # [mm] from the rim
+        self.clear_mm = 220             # [mm]
+        self.back_speed_mm_s = 100      # [mm/s]
+        self.back_max_mm = 250          # [mm] per episode
         self.period_ms = 20
         self.steer_gain_q8 = 256        # steering angle per heading error, Q8 (1.0)

@@ -123,6 +123,11 @@ class Control:
         self.speed_mm_s = v
         self.steer_cdeg = bam_to_cdeg(delta)
 
+    def back(self, speed_mm_s):
+        """Straight back at speed_mm_s."""
+        self.speed_mm_s = -speed_mm_s
+        self.steer_cdeg = 0
+
     def stop(self):
         self.speed_mm_s = 0
         self.steer_cdeg = 0

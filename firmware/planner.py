@@ -25,7 +25,7 @@ class Planner:
                              % (image.radius_mm, cfg.radius_mm))
         self.image = image
         self.cfg = cfg
-        self.field = Field(image, cfg.max_charges, cfg.kappa_q8, cfg.guard_mm)
+        self.field = Field(image, cfg.max_charges, cfg.guard_mm, cfg.kappa_q8)
         self.stick = Stick(cfg)
         self.odo = Odometry(cfg)
         self.ctl = Control(cfg)
@@ -41,15 +41,14 @@ class Planner:
         self.steps = 0
         self.charges_added = 0
         self.want_bam = 0                 # last desired heading [BAM]
+        self.backing = 0                  # 1 while the protective reflex backs the AGV off
+        self.back_um = 0                  # distance backed in this episode [um]
+        self.reflexes = 0                 # protective back-offs so far
         # room rectangle shrunk by the wall tolerance [um]: obstacle points outside are walls
         self.wx0 = 0
         self.wy0 = 0
         self.wx1 = 0
         self.wy1 = 0
-        # door segment (config frame, um) for the arrival test
-        self.side = 0
-        self.door_lo = 0
-        self.door_hi = 0
 
     # --- orders ---------------------------------------------------------------------------
     def set_pose(self, x_um, y_um, heading_bam):
@@ -62,16 +61,12 @@ class Planner:
             self.state = P.STATE_FAULT
             return False
         self.field.select(k)
-        t = self.image.tables[k]
         rx, ry, rl, rw = self.image.rooms[room]
         tol = self.cfg.wall_tol_mm
         self.wx0 = (rx + tol) * 1000
         self.wy0 = (ry + tol) * 1000
         self.wx1 = (rx + rl - tol) * 1000
         self.wy1 = (ry + rw - tol) * 1000
-        self.side = t.door_side
-        self.door_lo = t.door_lo_mm * 1000
-        self.door_hi = t.door_hi_mm * 1000
         self.state = P.STATE_DRIVING
         return True
 
@@ -91,20 +86,37 @@ class Planner:
 
     # --- the control step -----------------------------------------------------------------
     def _arrived(self, x_um, y_um):
-        f = self.field
-        u = x_um - f.ox_um
-        w = y_um - f.oy_um
+        """The centre within arrive_mm of the door segment (config-space edge)."""
+        t = self.field.tab
+        u = x_um - t.ox_um
+        w = y_um - t.oy_um
         tol = self.cfg.arrive_mm * 1000
-        s = self.side
+        s = t.side
         if s == 0:
-            n, a = f.ux_max - u, w
+            n = t.ux_max - u
+            a = w
         elif s == 1:
-            n, a = u, w
+            n = u
+            a = w
         elif s == 2:
-            n, a = f.uy_max - w, u
+            n = t.uy_max - w
+            a = u
         else:
-            n, a = w, u
-        return n <= tol and a >= self.door_lo - tol and a <= self.door_hi + tol
+            n = w
+            a = u
+        return n <= tol and a >= t.door_lo - tol and a <= t.door_hi + tol
+
+    def _reflex(self, front_mm):
+        """The protective field: back off from a reading too close in front."""
+        c = self.cfg
+        if self.backing:
+            self.back_um += c.back_speed_mm_s * c.period_ms
+            if front_mm < 0 or front_mm > c.clear_mm or self.back_um >= c.back_max_mm * 1000:
+                self.backing = 0
+        elif front_mm >= 0 and front_mm <= c.stop_mm:
+            self.backing = 1
+            self.back_um = 0
+            self.reflexes += 1
 
     def step(self):
         """One control period. Fills the outbox (tx_n frames)."""
@@ -123,8 +135,7 @@ class Planner:
                 px = st.px_um
                 py = st.py_um
                 if px > self.wx0 and px < self.wx1 and py > self.wy0 and py < self.wy1:
-                    if not self.field.covered(px, py, x, y):
-                        self.charges_added += self.field.add_charge(px, py, x, y)
+                    self.charges_added += self.field.add_charge(px, py, x, y)
             if self._arrived(x, y):
                 self.state = P.STATE_ARRIVED
         if self.state == P.STATE_DRIVING:
@@ -132,7 +143,11 @@ class Planner:
             f.descent(x, y)
             s = nshift(absmax(f.dx, f.dy), 15)
             self.want_bam = atan2_bam(f.dy >> s, f.dx >> s)
-            self.ctl.steer_to(self.want_bam, th, st.nearest_mm)
+            self._reflex(st.front_mm)
+            if self.backing:
+                self.ctl.back(self.cfg.back_speed_mm_s)
+            else:
+                self.ctl.steer_to(self.want_bam, th, st.nearest_mm)
             mode = P.MODE_DRIVE
         else:
             self.ctl.stop()

@@ -27,6 +27,8 @@ class Stick:
         self.px_um = 0                                 # nearest obstacle point [um]
         self.py_um = 0
         self.hit = 0                                   # 1 when (px, py) is valid and within reach
+        self.front_bam = cfg.front_bam                 # half-width of the protective cone
+        self.front_mm = -1                             # nearest reading inside it [mm], -1 none
 
     def on_frame(self, data):
         """IR_RANGES payload: one u8 per sensor in 4 mm units, 0xFF = no echo."""
@@ -39,11 +41,17 @@ class Stick:
         """Nearest reading, and its obstacle point when within reach."""
         best = -1
         bi = 0
+        front = -1
+        fb = self.front_bam
         for i in range(self.n):
             r = self.range_mm[i]
             if r >= 0 and (best < 0 or r < best):
                 best = r
                 bi = i
+            a = self.alpha[i]
+            if r >= 0 and a <= fb and a >= -fb and (front < 0 or r < front):
+                front = r
+        self.front_mm = front
         self.nearest_mm = best
         self.hit = 0
         if best >= 0 and best <= self.reach_mm:

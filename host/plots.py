@@ -115,10 +115,20 @@ def plot_run(scn, result, world, path: str, title: str = "") -> None:
     ax.add_patch(CirclePatch((tr[-1, 1], tr[-1, 2]), r, fill=True, fc="tab:blue", alpha=0.35))
     if result.charges:
         c = np.array([(x, y, b) for _, x, y, b in result.charges])
-        size = 20 + 25 * (np.log10(c[:, 2]) - np.log10(c[:, 2]).min())
-        ax.scatter(c[:, 0], c[:, 1], s=size, marker="+", color="tab:red", lw=1.4,
-                   label=f"charges ({len(c)})", zorder=5)
+        on = c[:, 2] > 0
+        if on.any():
+            lg = np.log10(c[on, 2])
+            ax.scatter(c[on, 0], c[on, 1], s=30 + 20 * (lg - lg.min()), marker="+",
+                       color="tab:red", lw=1.4, label=f"charges ({on.sum()} active)", zorder=5)
+        if (~on).any():
+            ax.scatter(c[~on, 0], c[~on, 1], s=14, marker="x", color="tab:red", lw=0.6,
+                       alpha=0.5, label=f"charges ({(~on).sum()} at rest)", zorder=5)
     ax.plot(tr[0, 1], tr[0, 2], "o", color="k", ms=4, label="start")
+    if len(tr) > 1:
+        clr = world.clearance_many(tr[:, 1], tr[:, 2]) - r
+        hit = clr < 0
+        if hit.any():
+            ax.plot(tr[hit, 1], tr[hit, 2], ".", color="red", ms=3, label="in contact")
     for d in fp.doors:
         ax.plot(d.x, d.y, "s", color="tab:green", ms=5)
     summary = ", ".join(f"{o.door}: {o.outcome}" for o in result.orders)

@@ -1,0 +1,105 @@
+"""The charge kernel: the configuration rectangle's Dirichlet Green's function, by images.
+
+A unit charge at c in [0, L] x [0, W] has 36 images (one ring of image cells): at
+(+-cx + 2mL, +-cy + 2nW), m, n in {-1, 0, 1}, sign = product of the two reflections' signs.
+Their sum G = -(1/2 pi) sum s_i ln|p - c_i| is 0 on the walls to ~0.5 % and harmonic inside,
+so a charge never moves the walls' or the door's potential (the paper's log r kernel does).
+
+Both functions work in config-frame millimetres. Each image term is normalised so that
+max(|dx|, |dy|) lies in [2**8, 2**9) before squaring, which keeps every product below 2**30 and
+10 significant bits per term whether the image is 1 cm or 90 m away.
+"""
+
+from firmware.fixmath import absmax, log2_q16
+
+
+def green_grad(k, cx, cy, px, py, L2, W2):
+    """K = sum_i s_i (p - c_i) / |p - c_i|**2 [1/mm] -> k.x, k.y, k.e (block float, < 2**18).
+
+    ``L2``, ``W2``: twice the rectangle's extents [mm]."""
+    kx = 0
+    ky = 0
+    ke = 0
+    for mx in (-1, 0, 1):
+        for sx in (1, -1):
+            dx = px - (sx * cx + mx * L2)
+            for my in (-1, 0, 1):
+                for sy in (1, -1):
+                    dy = py - (sy * cy + my * W2)
+                    m = absmax(dx, dy)
+                    if m == 0:
+                        continue
+                    q = 0
+                    while m >= 512:
+                        m >>= 1
+                        q -= 1
+                    while m < 256:
+                        m <<= 1
+                        q += 1
+                    if q < 0:
+                        ndx = dx >> -q
+                        ndy = dy >> -q
+                    else:
+                        ndx = dx << q
+                        ndy = dy << q
+                    r2 = ndx * ndx + ndy * ndy                  # < 2**19
+                    if sx * sy < 0:
+                        ndx = -ndx
+                        ndy = -ndy
+                    # (dx, dy) / r**2 = (tx, ty) * 2**(q - 20)
+                    tx = (ndx << 20) // r2 if ndx >= 0 else -((-ndx << 20) // r2)
+                    ty = (ndy << 20) // r2 if ndy >= 0 else -((-ndy << 20) // r2)
+                    te = q - 20
+                    if kx == 0 and ky == 0:
+                        kx = tx
+                        ky = ty
+                        ke = te
+                    else:
+                        d = te - ke
+                        if d > 0:
+                            kx = kx >> d if d < 30 else 0
+                            ky = ky >> d if d < 30 else 0
+                            ke = te
+                        elif d < 0:
+                            tx = tx >> -d if d > -30 else 0
+                            ty = ty >> -d if d > -30 else 0
+                        kx += tx
+                        ky += ty
+    k.x = kx
+    k.y = ky
+    k.e = ke
+
+
+def green_s(cx, cy, px, py, L2, W2):
+    """S = sum_i s_i log2(|p - c_i|**2 [mm**2]) in Q16, so that G = -(ln 2 / 4 pi) S 2**-16.
+
+    S < 0 inside the rectangle (G > 0), ~0 on its walls; |S| < 2**22."""
+    acc = 0
+    for mx in (-1, 0, 1):
+        for sx in (1, -1):
+            dx = px - (sx * cx + mx * L2)
+            for my in (-1, 0, 1):
+                for sy in (1, -1):
+                    dy = py - (sy * cy + my * W2)
+                    m = absmax(dx, dy)
+                    if m == 0:
+                        continue
+                    q = 0
+                    while m >= 512:
+                        m >>= 1
+                        q -= 1
+                    while m < 256:
+                        m <<= 1
+                        q += 1
+                    if q < 0:
+                        ndx = dx >> -q
+                        ndy = dy >> -q
+                    else:
+                        ndx = dx << q
+                        ndy = dy << q
+                    lg = log2_q16(ndx * ndx + ndy * ndy) - (q << 17)
+                    if sx * sy > 0:
+                        acc += lg
+                    else:
+                        acc -= lg
+    return acc
