@@ -53,6 +53,7 @@ class Field:
         self.max_charges = max_charges
         self.guard_mm = guard_mm
         self.kr = (kappa_q8 * guard_mm) >> 8        # kappa * rho [mm]
+        self.beta_q4 = 15                           # budget beta, Q4: C <= beta v at the robot
         self.wm = 8192                              # charge weight 1/A_N = wm * 2**we
         self.we = -13
         self.cx = [0] * max_charges                 # charge position [mm], config frame
@@ -149,7 +150,7 @@ class Field:
             return
         t = self.tab
         t.value(rx_um, ry_um)
-        norm14(r2, t.vm * 3, t.ve - 2)              # (3/4) v
+        norm14(r2, t.vm * self.beta_q4, t.ve - 4)   # beta v
         if r2.m == 0:
             return
         if r1.e < r2.e or (r1.e == r2.e and r1.m <= r2.m):

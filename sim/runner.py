@@ -104,6 +104,7 @@ def run_scenario(scn: Scenario, image: bytes | None = None, record_frames: bool 
     img = Image(image if image is not None else build_image(fp))
     cfg = firmware_config(agv)
     planner = Planner(img, cfg)
+    planner.field.beta_q4 = getattr(cfg, "beta_q4", planner.field.beta_q4)
     world = make_world(scn)
     body = Body(scn.start.x, scn.start.y, math.radians(scn.start.heading_deg),
                 wheelbase=agv.wheelbase, offset=agv.wheelbase / 2)
@@ -183,7 +184,7 @@ def run_scenario(scn: Scenario, image: bytes | None = None, record_frames: bool 
             for j in range(f.n):
                 charges.append((room, tab.ox_mm / 1000 + f.cx[j] / 1000,
                                 tab.oy_mm / 1000 + f.cy[j] / 1000,
-                                f.bm[j] * 2.0 ** f.be[j]))
+                                f.bm[j] * 2.0 ** f.be[j]))   # b = 0: inactive
             if not res.reached:
                 break
             door = fp.door(order.door)
