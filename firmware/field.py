@@ -4,7 +4,7 @@ With u0 = -1 the room table holds v = F0/u0 in [0, 1] (1 on the door, 0 on the w
 configuration space) and the charge kernel G is the rectangle's Green's function
 (firmware/kernel.py), so F_N = -A_N v + sum_j a_j G_j and its descent direction is
 
-    D = grad v + (1/A_N) sum_j b_j K_j,  b_j = 1000 a_j / (2 pi),  K_j = sum_i s_i (p - c_ij)/|p - c_ij|^2
+    D = grad v + (1/A_N) sum_j b_j K_j,  b_j = 1000 a_j / (2 pi),  K_j = sum_i s_i (p - c_ij)/|p - c_ij|^2 [1/mm]
 
 The policy for A_c and A_N (docs/navigation.md has the reasoning and the figures):
 
@@ -56,7 +56,7 @@ class Field:
         self.beta_q4 = 15                           # budget beta, Q4: C <= beta v at the robot
         self.wm = 8192                              # charge weight 1/A_N = wm * 2**we
         self.we = -13
-        self.cx = [0] * max_charges                 # charge position [mm], config frame
+        self.cx = [0] * max_charges                 # charge position [1/8 mm], config frame
         self.cy = [0] * max_charges
         self.bm = [0] * max_charges                 # strength b_j = bm * 2**be,
         self.be = [0] * max_charges                 # bm in [2**13, 2**14)
@@ -75,8 +75,8 @@ class Field:
         """Use table k of the image (a (room, door) pair) and forget all charges."""
         self.tab.select(k)
         self.k = k
-        self.L2 = 2 * self.tab.len_mm
-        self.W2 = 2 * self.tab.wid_mm
+        self.L2 = 16 * self.tab.len_mm              # twice the extents [1/8 mm]
+        self.W2 = 16 * self.tab.wid_mm
         self.n = 0
         self.full = 0
         self.wm = 8192
@@ -90,8 +90,8 @@ class Field:
         a = self.acc
         a.clear()
         a.add(t.gx, t.gy, t.ge)
-        px = (x_um - t.ox_um) // 1000                # config frame [mm]
-        py = (y_um - t.oy_um) // 1000
+        px = (x_um - t.ox_um) // 125                 # config frame [1/8 mm]
+        py = (y_um - t.oy_um) // 125
         k = self.kk
         wm = self.wm
         we = self.we
@@ -99,8 +99,9 @@ class Field:
             bm = self.bm[j]
             green_grad(k, self.cx[j], self.cy[j], px, py, self.L2, self.W2)
             s = nshift(absmax(k.x, k.y), 14)
+            # K in 1/(1/8 mm) = K [1/mm] / 8: hence the + 3
             a.add((((k.x >> s) * bm) >> 14) * wm, (((k.y >> s) * bm) >> 14) * wm,
-                  k.e + s + self.be[j] + 14 + we)
+                  k.e + s + self.be[j] + 17 + we)
         dx = a.x
         dy = a.y
         # never point out of the configuration space: within one cell of an edge, drop the
@@ -126,8 +127,8 @@ class Field:
         t = self.tab
         a = self.acc
         a.clear()
-        px = (x_um - t.ox_um) // 1000
-        py = (y_um - t.oy_um) // 1000
+        px = (x_um - t.ox_um) // 125                 # [1/8 mm]; S does not depend on the
+        py = (y_um - t.oy_um) // 125                 # unit (the 36 signs sum to 0)
         for j in range(self.n):
             sj = -green_s(self.cx[j], self.cy[j], px, py, self.L2, self.W2)
             if sj <= 0:
@@ -187,9 +188,9 @@ class Field:
         n = self.n
         # one charge per obstacle patch: a point within half the guard radius of a charge
         # is that charge's point
-        near = self.guard_mm >> 1
+        near = self.guard_mm * 4                     # half the guard radius [1/8 mm]
         for j in range(n):
-            if absmax(self.cx[j] - u // 1000, self.cy[j] - w // 1000) < near:
+            if absmax(self.cx[j] - u // 125, self.cy[j] - w // 125) < near:
                 return 0
         if n >= self.max_charges:
             self.full += 1
@@ -206,18 +207,18 @@ class Field:
         if r1.m == 0:
             return 0
         # position: the point, kept one cell inside (a charge on the boundary vanishes)
-        cx = u // 1000
-        cy = w // 1000
-        lo_x = t.hx // 1000
-        lo_y = t.hy // 1000
+        cx = u // 125
+        cy = w // 125
+        lo_x = t.hx // 125
+        lo_y = t.hy // 125
         if cx < lo_x:
             cx = lo_x
-        elif cx > t.len_mm - lo_x:
-            cx = t.len_mm - lo_x
+        elif cx > 8 * t.len_mm - lo_x:
+            cx = 8 * t.len_mm - lo_x
         if cy < lo_y:
             cy = lo_y
-        elif cy > t.wid_mm - lo_y:
-            cy = t.wid_mm - lo_y
+        elif cy > 8 * t.wid_mm - lo_y:
+            cy = 8 * t.wid_mm - lo_y
         self.cx[n] = cx
         self.cy[n] = cy
         self.bm[n] = r1.m

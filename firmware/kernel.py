@@ -5,18 +5,28 @@ A unit charge at c in [0, L] x [0, W] has 36 images (one ring of image cells): a
 Their sum G = -(1/2 pi) sum s_i ln|p - c_i| is 0 on the walls to ~0.5 % and harmonic inside,
 so a charge never moves the walls' or the door's potential (the paper's log r kernel does).
 
-Both functions work in config-frame millimetres. Each image term is normalised so that
-max(|dx|, |dy|) lies in [2**8, 2**9) before squaring, which keeps every product below 2**30 and
-10 significant bits per term whether the image is 1 cm or 90 m away.
+The gradient normalises each image's offset to [2**9, 2**10) and divides twice (quotient and
+remainder) for 16-20 significant bits per term; the value normalises to [2**8, 2**9).
+Both functions work in config-frame units of 1/8 mm (the field passes them so; any unit works:
+K scales with it, S does not, since the 36 signs sum to 0). Normalising before squaring keeps
+every product below 2**30 whether the image is 1 cm or 90 m away.
 """
 
 from firmware.fixmath import absmax, log2_q16
 
+try:
+    from micropython import const
+except ImportError:
+    def const(x):
+        return x
+
+_M26 = const(1 << 26)
+
 
 def green_grad(k, cx, cy, px, py, L2, W2):
-    """K = sum_i s_i (p - c_i) / |p - c_i|**2 [1/mm] -> k.x, k.y, k.e (block float, < 2**18).
+    """K = sum_i s_i (p - c_i) / |p - c_i|**2 [1/unit] -> k.x, k.y, k.e (block float, < 2**28).
 
-    ``L2``, ``W2``: twice the rectangle's extents [mm]."""
+    ``L2``, ``W2``: twice the rectangle's extents [unit]."""
     kx = 0
     ky = 0
     ke = 0
@@ -30,10 +40,10 @@ def green_grad(k, cx, cy, px, py, L2, W2):
                     if m == 0:
                         continue
                     q = 0
-                    while m >= 512:
+                    while m >= 1024:
                         m >>= 1
                         q -= 1
-                    while m < 256:
+                    while m < 512:
                         m <<= 1
                         q += 1
                     if q < 0:
@@ -42,36 +52,56 @@ def green_grad(k, cx, cy, px, py, L2, W2):
                     else:
                         ndx = dx << q
                         ndy = dy << q
-                    r2 = ndx * ndx + ndy * ndy                  # < 2**19
-                    if sx * sy < 0:
-                        ndx = -ndx
-                        ndy = -ndy
-                    # (dx, dy) / r**2 = (tx, ty) * 2**(q - 20)
-                    tx = (ndx << 20) // r2 if ndx >= 0 else -((-ndx << 20) // r2)
-                    ty = (ndy << 20) // r2 if ndy >= 0 else -((-ndy << 20) // r2)
-                    te = q - 20
+                    r2 = ndx * ndx + ndy * ndy                  # < 2**21
+                    neg = sx * sy < 0
+                    # (dx, dy) / r**2 = (tx, ty) * 2**(q - 28): a quotient and 8 more bits
+                    # from its remainder, 16 to 20 significant bits
+                    a = ndx if ndx >= 0 else -ndx
+                    t1 = (a << 20) // r2
+                    tx = (t1 << 8) + (((a << 20) - t1 * r2) << 8) // r2
+                    if (ndx < 0) != neg:
+                        tx = -tx
+                    a = ndy if ndy >= 0 else -ndy
+                    t1 = (a << 20) // r2
+                    ty = (t1 << 8) + (((a << 20) - t1 * r2) << 8) // r2
+                    if (ndy < 0) != neg:
+                        ty = -ty
+                    te = q - 28
                     if kx == 0 and ky == 0:
                         kx = tx
                         ky = ty
                         ke = te
-                    else:
-                        d = te - ke
+                        continue
+                    # align without losing bits: shift the coarser one left while the sum
+                    # keeps below 2**27 (terms are < 2**20), else the finer one right
+                    d = te - ke
+                    if d > 0:                      # the term is coarser
+                        while d > 0 and absmax(tx, ty) < _M26:
+                            tx <<= 1
+                            ty <<= 1
+                            d -= 1
                         if d > 0:
                             kx = kx >> d if d < 30 else 0
                             ky = ky >> d if d < 30 else 0
-                            ke = te
-                        elif d < 0:
+                            ke += d
+                    elif d < 0:                    # the sum is coarser
+                        while d < 0 and absmax(kx, ky) < _M26:
+                            kx <<= 1
+                            ky <<= 1
+                            ke -= 1
+                            d += 1
+                        if d < 0:
                             tx = tx >> -d if d > -30 else 0
                             ty = ty >> -d if d > -30 else 0
-                        kx += tx
-                        ky += ty
+                    kx += tx
+                    ky += ty
     k.x = kx
     k.y = ky
     k.e = ke
 
 
 def green_s(cx, cy, px, py, L2, W2):
-    """S = sum_i s_i log2(|p - c_i|**2 [mm**2]) in Q16, so that G = -(ln 2 / 4 pi) S 2**-16.
+    """S = sum_i s_i log2(|p - c_i|**2) in Q16, so that G = -(ln 2 / 4 pi) S 2**-16.
 
     S < 0 inside the rectangle (G > 0), ~0 on its walls; |S| < 2**22."""
     acc = 0

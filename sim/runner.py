@@ -182,8 +182,8 @@ def run_scenario(scn: Scenario, image: bytes | None = None, record_frames: bool 
             res.charges = f.n
             tab = img.tables[f.k]
             for j in range(f.n):
-                charges.append((room, tab.ox_mm / 1000 + f.cx[j] / 1000,
-                                tab.oy_mm / 1000 + f.cy[j] / 1000,
+                charges.append((room, tab.ox_mm / 1000 + f.cx[j] / 8000,
+                                tab.oy_mm / 1000 + f.cy[j] / 8000,
                                 f.bm[j] * 2.0 ** f.be[j]))   # b = 0: inactive
             if not res.reached:
                 break
