@@ -17,36 +17,42 @@ from __future__ import annotations
 LIMIT = 1 << 30
 
 
-def _check(v: int, op: str, a: int, b: object = None) -> I31:
+_SYMBOL = {"add": "+", "sub": "-", "mul": "*", "floordiv": "//", "mod": "%", "pow": "**",
+           "lshift": "<<", "rshift": ">>", "and": "&", "or": "|", "xor": "^",
+           "neg": "-", "pos": "+", "abs": "abs ", "invert": "~"}
+
+
+def _check(v: int, what: str) -> I31:
     if v >= LIMIT or v <= -LIMIT:
-        args = "%d" % a if b is None else "%d, %d" % (a, b)
-        raise OverflowError("31-bit small int overflow: %s(%s) = %d (|v| >= 2**30)"
-                            % (op, args, v))
+        raise OverflowError("31-bit small int overflow: %s = %d (|v| >= 2**30)" % (what, v))
     return I31(v)
 
 
-def _binary(name: str):
-    op = getattr(int, name)
+def _binary(name: str, reflected: bool):
+    op = getattr(int, "__%s__" % name)
+    sym = _SYMBOL[name]
 
     def f(self, other):
         if not isinstance(other, int):
             return NotImplemented
-        v = op(int(self), int(other))
+        a, b = (int(other), int(self)) if reflected else (int(self), int(other))
+        v = op(a, b)
         if v is NotImplemented:
             return v
-        return _check(v, name, int(self), int(other))
+        return _check(v, "%d %s %d" % (a, sym, b))
 
-    f.__name__ = name
+    f.__name__ = "__%s%s__" % ("r" if reflected else "", name)
     return f
 
 
 def _unary(name: str):
-    op = getattr(int, name)
+    op = getattr(int, "__%s__" % name)
+    sym = _SYMBOL[name]
 
     def f(self):
-        return _check(op(int(self)), name, int(self))
+        return _check(op(int(self)), "%s%d" % (sym, int(self)))
 
-    f.__name__ = name
+    f.__name__ = "__%s__" % name
     return f
 
 
@@ -83,10 +89,10 @@ class I31(int):
 
 for _name in ("add", "sub", "mul", "floordiv", "mod", "pow", "lshift", "rshift",
               "and", "or", "xor"):
-    setattr(I31, "__%s__" % _name, _binary("__%s__" % _name))
-    setattr(I31, "__r%s__" % _name, _binary("__r%s__" % _name))
+    setattr(I31, "__%s__" % _name, _binary(_name, False))
+    setattr(I31, "__r%s__" % _name, _binary(_name, True))
 for _name in ("neg", "pos", "abs", "invert"):
-    setattr(I31, "__%s__" % _name, _unary("__%s__" % _name))
+    setattr(I31, "__%s__" % _name, _unary(_name))
 del _name
 
 

@@ -54,7 +54,7 @@ class Recording:
         lines += ["cfg %s %d" % kv for kv in sorted(self.config.items())]
         lines.append("pose %d %d %d" % self.pose)
         lines.append("order %d %d" % self.order)
-        for k, (ins, outs) in enumerate(zip(self.inputs, self.outputs)):
+        for k, (ins, outs) in enumerate(zip(self.inputs, self.outputs, strict=True)):
             lines += [frame_line(k, i, d) for i, d in ins]
             lines += ["sent " + frame_line(k, i, d) for i, d in outs]
         Path(path).write_text("\n".join(lines) + "\n")
