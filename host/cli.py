@@ -1,0 +1,577 @@
+"""The ``bengala`` command: the one entry point for users (docs/commands.md).
+
+Subcommands::
+
+    bengala tables build FLOORPLAN -o OUT [--spacing M] [--terms N]   build the table image
+    bengala tables show IMAGE                                         check and describe an image
+    bengala sim SCENARIO [--json FILE] [--plot FILE]                  run a scenario
+    bengala plot field FLOORPLAN [--room ID] [--door ID] -o DIR       figures of F0 (Figs. 5, 6)
+
+Exit status: 0 success; 1 a simulation in which some order was not reached; 2 a user error
+(a bad file, option or id), reported as one line ``bengala: <message>`` on stderr, never as a
+traceback; 130 interrupted. Anything else that escapes is a bug and keeps its traceback.
+
+Heavy modules (numpy, matplotlib, the simulator) are imported inside the commands, so that
+``bengala --help`` answers at once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import functools
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+from host.errors import InputError
+from shared.tableformat import ImageError
+
+PROG = "bengala"
+
+#: Accepted range of ``--spacing`` [m]: below 1 cm a table of a 10 m room is megabytes and
+#: takes minutes; above 1 m a 0.5 m wide AGV would not see its own door on the grid.
+SPACING_RANGE = (0.01, 1.0)
+#: Accepted range of ``--terms``: the series needs a few hundred near the door's ends (Gibbs,
+#: DESIGN.md section 2); beyond a few thousand the float64 sum gains nothing and costs memory.
+TERMS_RANGE = (1, 5000)
+
+
+class UsageError(Exception):
+    """A user error found by the command itself (bad option, unknown id, unreadable file).
+
+    The message is printed after ``bengala: `` as one line; exit status 2.
+    """
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors become :class:`UsageError` (one line, status 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        where = self.prog.removeprefix(PROG).strip()     # "tables build", or "" at the top
+        raise UsageError(f"{where + ': ' if where else ''}{message} (see '{self.prog} --help')")
+
+
+# ----------------------------------------------------------------------------------------------
+# Small helpers: messages, files, progress bars, text tables
+# ----------------------------------------------------------------------------------------------
+
+
+def _version() -> str:
+    """The installed package's version, else the one in pyproject.toml (a source checkout)."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("bengala")
+    except metadata.PackageNotFoundError:
+        pass
+    try:
+        import tomllib
+
+        with open(Path(__file__).resolve().parents[1] / "pyproject.toml", "rb") as f:
+            return str(tomllib.load(f)["project"]["version"]) + " (source checkout)"
+    except (OSError, KeyError, ValueError):
+        return "unknown"
+
+
+def _err(message: str) -> None:
+    """One line on stderr: ``bengala: <message>`` (newlines folded, so it stays one line)."""
+    print(f"{PROG}: {' '.join(str(message).split())}", file=sys.stderr)
+
+
+def _tty() -> bool:
+    """Whether stderr is a terminal (progress bars are drawn only then)."""
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+def _read_bytes(path: str) -> bytes:
+    """The contents of a file.
+
+    :raises UsageError: if it cannot be read (same words as host.floorplan.read_toml)
+    """
+    try:
+        with open(path, "rb") as f:
+            return f.read()
+    except FileNotFoundError:
+        raise UsageError(f"{path}: cannot read the file: no such file") from None
+    except IsADirectoryError:
+        raise UsageError(f"{path}: cannot read the file: it is a directory") from None
+    except OSError as e:
+        raise UsageError(f"{path}: cannot read the file: {e.strerror or e}") from None
+
+
+def _check_writable(path: Path, option: str) -> None:
+    """Fail early (before a long computation) if ``path`` cannot be written.
+
+    :raises UsageError: if its folder does not exist or the path is a directory
+    """
+    parent = path.parent
+    if not parent.is_dir():
+        raise UsageError(f"{path}: {option}: cannot write: the folder {parent} does not exist")
+    if path.is_dir():
+        raise UsageError(f"{path}: {option}: cannot write: it is a directory")
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _write_atomic(path: Path, write: Callable[[str], None], option: str) -> None:
+    """Write ``path`` through ``write(temp_path)`` into a temporary file in the same folder,
+    then rename it over ``path`` (os.replace): readers see the old file or the new one, never
+    half a file, and a failed write leaves the old file alone.
+
+    The temporary name keeps ``path``'s suffix, so matplotlib picks the same image format.
+
+    :raises UsageError: if the file cannot be written
+    """
+    _check_writable(path, option)
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.",
+                                   suffix=path.suffix or ".tmp")
+    except OSError as e:
+        raise UsageError(f"{path}: {option}: cannot write: {e.strerror or e}") from None
+    os.close(fd)
+    try:
+        write(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())   # mkstemp makes 0600; give it a normal file's mode
+        os.replace(tmp, path)
+    except OSError as e:
+        raise UsageError(f"{path}: {option}: cannot write: {e.strerror or e}") from None
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+
+
+def _bytes_writer(data: bytes) -> Callable[[str], None]:
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+    return write
+
+
+def _progress(desc: str, unit: str) -> Callable[[Iterable[Any]], Iterable[Any]]:
+    """A wrapper for build_tables' ``progress``: a tqdm bar on stderr when it is a terminal."""
+    from tqdm import tqdm  # type: ignore[import-untyped]
+
+    return lambda it: tqdm(it, desc=desc, unit=unit, disable=not _tty())
+
+
+def _text_table(header: Sequence[str], rows: Sequence[Sequence[object]], right: str = "",
+                indent: str = "  ") -> list[str]:
+    """Rows as aligned text columns; ``right`` holds "r" at the positions to right-align."""
+    cells = [list(map(str, header))] + [[str(c) for c in r] for r in rows]
+    widths = [max(len(r[k]) for r in cells) for k in range(len(header))]
+    out = []
+    for r in cells:
+        parts = [c.rjust(w) if k < len(right) and right[k] == "r" else c.ljust(w)
+                 for k, (c, w) in enumerate(zip(r, widths))]
+        out.append((indent + "  ".join(parts)).rstrip())
+    return out
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+
+
+def _check_range(option: str, value: float, lo: float, hi: float, unit: str = "") -> None:
+    """:raises UsageError: if ``value`` is not finite or outside ``[lo, hi]``."""
+    if not (math.isfinite(value) and lo <= value <= hi):
+        u = f" {unit}" if unit else ""
+        raise UsageError(f"{option}: must be from {lo:g} to {hi:g}{u} (got {value:g})")
+
+
+def _check_build_options(a: argparse.Namespace) -> None:
+    _check_range("--spacing", a.spacing, *SPACING_RANGE, unit="m")
+    _check_range("--terms", a.terms, *TERMS_RANGE)
+
+
+# ----------------------------------------------------------------------------------------------
+# bengala tables build
+# ----------------------------------------------------------------------------------------------
+
+
+def _cmd_tables_build(a: argparse.Namespace) -> int:
+    """Build every (room, door) table of a floorplan, write the image, print a summary."""
+    from host import tables as T
+    from host.floorplan import load_floorplan
+    from shared import tableformat as tf
+
+    _check_build_options(a)
+    out = Path(a.output)
+    _check_writable(out, "-o")
+    fp = load_floorplan(a.floorplan)
+    t0 = time.perf_counter()
+    built = T.build_tables(fp, a.spacing, a.terms, progress=_progress("tables", "table"))
+    image = T.encode_image(fp, built, a.spacing)
+    elapsed = time.perf_counter() - t0
+    _write_atomic(out, _bytes_writer(image), "-o")
+
+    print(f'floorplan {fp.source} ("{fp.name}"): {_plural(len(fp.rooms), "room")}, '
+          f'{_plural(len(fp.doors), "door")}, AGV radius {fp.agv.radius:.3f} m')
+    rows = []
+    for k, t in enumerate(built):
+        g = t.grid
+        nz = t.v[t.v > 0]
+        vmin = f"{float(nz.min()):.2e}" if nz.size else "-"
+        payload = t.exps.size + 2 * t.man.size
+        rows.append((k, f"{g.room}/{g.door}", g.side, f"{g.nx}x{g.ny}",
+                     f"{g.hx_um * 1e-6:.4f} x {g.hy_um * 1e-6:.4f}", vmin, payload))
+    if rows:
+        print(f"{_plural(len(rows), 'table')} (min v: the smallest non-zero |F0 / u0| on the "
+              "grid, the dynamic range the format must hold):")
+        for line in _text_table(("#", "room/door", "side", "grid", "spacing [m]", "min v",
+                                 "payload bytes"), rows, right="r  r rr"):
+            print(line)
+    else:
+        print("no tables: the floorplan has no doors")
+    print(f"wrote {out}: {_plural(len(built), 'table')}, {len(image)} bytes "
+          f"(format version {tf.VERSION}, CRC-32 {int.from_bytes(image[-4:], 'little'):08x}), "
+          f"built in {elapsed:.2f} s")
+    return 0
+
+
+# ----------------------------------------------------------------------------------------------
+# bengala tables show
+# ----------------------------------------------------------------------------------------------
+
+
+def _cmd_tables_show(a: argparse.Namespace) -> int:
+    """Parse and CRC-check an image with the same parser the AGV uses; describe it."""
+    import struct
+
+    from shared import tableformat as tf
+
+    path = a.image
+    buf = _read_bytes(path)
+    try:
+        img = tf.Image(buf)
+    except ImageError as e:
+        raise UsageError(f"{path}: {e}") from None
+    except (struct.error, IndexError, UnicodeDecodeError) as e:
+        # The CRC matched but the records point outside the image: not one bengala wrote.
+        raise UsageError(f"{path}: malformed table image ({e})") from None
+    version = struct.unpack_from("<H", buf, 4)[0]
+    crc = struct.unpack_from("<I", buf, len(buf) - 4)[0]
+
+    def room_name(i: int) -> str:
+        if i == tf.NO_ROOM:
+            return "(outside)"
+        return img.room_names[i] if i < len(img.room_names) else f"(room #{i}?)"
+
+    print(f"image {path}: {len(buf)} bytes, format version {version}")
+    print(f"AGV radius {img.radius_mm / 1000:.3f} m, requested grid spacing "
+          f"{img.spacing_um * 1e-6:.4f} m")
+    print(f"{_plural(len(img.rooms), 'room')} (building frame, south-west corner and size):")
+    rows: list[tuple[object, ...]] = [(k, img.room_names[k], f"({x / 1000:.3f}, {y / 1000:.3f})",
+             f"{ln / 1000:.3f} x {wd / 1000:.3f}") for k, (x, y, ln, wd) in enumerate(img.rooms)]
+    for line in _text_table(("#", "room", "corner [m]", "size [m]"), rows, right="r"):
+        print(line)
+    print(f"{_plural(len(img.doors), 'door')}:")
+    rows = [(k, img.door_names[k], f"({x / 1000:.3f}, {y / 1000:.3f})", f"{w / 1000:.3f}",
+             f"{room_name(ra)} | {room_name(rb)}") for k, (x, y, w, ra, rb) in enumerate(img.doors)]
+    for line in _text_table(("#", "door", "centre [m]", "width [m]", "rooms"), rows, right="r"):
+        print(line)
+    print(f"{_plural(len(img.tables), 'table')} (grid origin in the building frame; door segment "
+          "along the side, from the origin, shrunk by the AGV radius):")
+    rows = []
+    for k, t in enumerate(img.tables):
+        rows.append((k, room_name(t.room), img.door_names[t.door], tf.SIDE_NAMES[t.door_side]
+                     if t.door_side < len(tf.SIDE_NAMES) else f"?{t.door_side}",
+                     f"{t.nx}x{t.ny}", f"{t.hx_um * 1e-6:.4f} x {t.hy_um * 1e-6:.4f}",
+                     f"({t.ox_mm / 1000:.3f}, {t.oy_mm / 1000:.3f})",
+                     f"{t.door_lo_mm / 1000:.3f}..{t.door_hi_mm / 1000:.3f}", t.payload_len()))
+    for line in _text_table(("#", "room", "door", "side", "grid", "spacing [m]", "origin [m]",
+                             "door [m]", "payload bytes"), rows, right="r   r   r"):
+        print(line)
+    print(f"CRC-32 {crc:08x}: OK")
+    return 0
+
+
+# ----------------------------------------------------------------------------------------------
+# bengala sim
+# ----------------------------------------------------------------------------------------------
+
+#: The keys of ``--json``, per order and overall, with the type each is written as.
+ORDER_KEYS: dict[str, type] = {
+    "door": str, "outcome": str, "reached": bool, "time_s": float, "path_length_m": float,
+    "collisions": int, "min_clearance_m": float, "charges": int,
+}
+RUN_KEYS: dict[str, type] = {"reached_all": bool, "collisions": int}
+
+
+def _json_value(value: Any, kind: type) -> Any:
+    """``value`` as a plain JSON value of ``kind``; None for a missing or non-finite number."""
+    if value is None:
+        return None
+    if kind is float:
+        f = float(value)
+        return f if math.isfinite(f) else None
+    return kind(value)
+
+
+def run_report(result: Any) -> dict[str, Any]:
+    """What ``bengala sim --json`` writes: per order and overall, from RunResult.as_dict()."""
+    d = result.as_dict()
+    return {
+        "orders": [{k: _json_value(o.get(k), t) for k, t in ORDER_KEYS.items()}
+                   for o in d["orders"]],
+        **{k: _json_value(d[k], t) for k, t in RUN_KEYS.items()},
+    }
+
+
+def _plot_formats() -> set[str]:
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return {"." + k for k in FigureCanvasBase.get_supported_filetypes()}
+
+
+def _cmd_sim(a: argparse.Namespace) -> int:
+    """Run a scenario in the simulator; exit 0 if every order was reached, else 1."""
+    from sim.scenario import load_scenario
+
+    json_path = Path(a.json) if a.json else None
+    plot_path = Path(a.plot) if a.plot else None
+    if json_path:
+        _check_writable(json_path, "--json")
+    if plot_path:
+        _check_writable(plot_path, "--plot")
+        if plot_path.suffix.lower() not in _plot_formats():
+            raise UsageError(f"{plot_path}: --plot: unknown image format "
+                             f"{plot_path.suffix or '(no suffix)'} (use .png, .svg or .pdf)")
+    scn = load_scenario(a.scenario)
+
+    from tqdm import tqdm  # type: ignore[import-untyped]
+
+    from sim.runner import make_world, run_scenario
+
+    t0 = time.perf_counter()
+    with tqdm(total=scn.sim.time_limit_s, desc="sim", unit="s", disable=not _tty(),
+              bar_format="{desc}: {n:.0f}/{total:.0f} s simulated [{elapsed}]") as bar:
+        result = run_scenario(scn, progress=lambda t_s: bar.update(t_s - bar.n))
+    wall = time.perf_counter() - t0
+    report = run_report(result)
+
+    print(f"scenario {scn.source}: floorplan {scn.floorplan.source}, start in "
+          f'"{scn.start.room}" at ({scn.start.x:.2f}, {scn.start.y:.2f}), '
+          f"{_plural(len(scn.orders), 'order')}, {_plural(len(scn.obstacles), 'unknown obstacle')}")
+    rows = []
+    for k, o in enumerate(report["orders"]):
+        clr = o["min_clearance_m"]
+        rows.append((k, o["door"], o["outcome"], f"{o['time_s']:.2f}", f"{o['path_length_m']:.2f}",
+                     o["collisions"], "-" if clr is None else f"{clr:.3f}", o["charges"]))
+    for line in _text_table(("#", "door", "outcome", "time [s]", "path [m]", "collisions",
+                             "min clearance [m]", "charges"), rows, right="r  rrrrr"):
+        print(line)
+    n_ok = sum(o["reached"] for o in report["orders"])
+    total_t = sum(o["time_s"] for o in report["orders"])
+    total_l = sum(o["path_length_m"] for o in report["orders"])
+    verdict = "all reached" if report["reached_all"] else "NOT all reached"
+    print(f"{n_ok} of {_plural(len(report['orders']), 'order')} reached ({verdict}), "
+          f"{_plural(report['collisions'], 'collision')}; {total_t:.2f} s simulated, "
+          f"{total_l:.2f} m driven, {wall:.1f} s wall time")
+
+    if json_path:
+        text = json.dumps(report, indent=2, allow_nan=False) + "\n"
+        _write_atomic(json_path, _bytes_writer(text.encode()), "--json")
+        print(f"wrote {json_path}")
+    if plot_path:
+        from host.plots import plot_run
+
+        world = make_world(scn)
+        _write_atomic(plot_path, lambda tmp: plot_run(scn, result, world, tmp), "--plot")
+        print(f"wrote {plot_path}")
+    return 0 if report["reached_all"] else 1
+
+
+# ----------------------------------------------------------------------------------------------
+# bengala plot field
+# ----------------------------------------------------------------------------------------------
+
+
+def _quoted_list(ids: Iterable[str]) -> str:
+    return ", ".join(f'"{i}"' for i in ids) or "none"
+
+
+def _cmd_plot_field(a: argparse.Namespace) -> int:
+    """Figures of F0 for one or every (room, door): the surface (Fig. 5), the equipotentials
+    with the grid (Fig. 6)."""
+    from host import tables as T
+    from host.floorplan import load_floorplan
+
+    _check_build_options(a)
+    fp = load_floorplan(a.floorplan)
+    src = fp.source
+    rooms = [r.id for r in fp.rooms]
+    doors = [d.id for d in fp.doors]
+    if a.room is not None and a.room not in rooms:
+        raise UsageError(f'{src}: --room: unknown room "{a.room}" (rooms are: '
+                         f"{_quoted_list(rooms)})")
+    if a.door is not None and a.door not in doors:
+        raise UsageError(f'{src}: --door: unknown door "{a.door}" (doors are: '
+                         f"{_quoted_list(doors)})")
+    pairs = [(r, ds.door) for r in rooms for ds in fp.doors_of(r)]
+    wanted = [(r, d) for r, d in pairs
+              if (a.room is None or r == a.room) and (a.door is None or d == a.door)]
+    if not wanted:
+        if a.room is not None and a.door is not None:
+            mine = _quoted_list(ds.door for ds in fp.doors_of(a.room))
+            raise UsageError(f'{src}: --door: door "{a.door}" is not a door of room '
+                             f'"{a.room}" (its doors: {mine})')
+        if a.room is not None:
+            raise UsageError(f'{src}: --room: room "{a.room}" has no doors, so no field')
+        raise UsageError(f"{src}: the floorplan has no doors, so no field")
+
+    out = Path(a.output)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UsageError(f"{out}: -o: cannot create the folder: {e.strerror or e}") from None
+    bar = _progress("tables", "table")
+    # build_tables' progress hook wraps the list of (room, door) pairs: keeping only the wanted
+    # ones builds just those tables.
+    built = T.build_tables(fp, a.spacing, a.terms,
+                           progress=lambda it: bar([p for p in it if p in wanted]))
+
+    from host.plots import plot_equipotentials, plot_field_surface
+
+    for t in built:
+        g = t.grid
+        stem = f"{g.room}-{g.door}"
+        surface = out / f"{stem}-field.png"
+        contours = out / f"{stem}-equipotentials.png"
+        _write_atomic(surface, functools.partial(plot_field_surface, t), "-o")
+        print(f"wrote {surface}")
+        _write_atomic(contours, functools.partial(plot_equipotentials, t, fp=fp), "-o")
+        print(f"wrote {contours}")
+    return 0
+
+
+# ----------------------------------------------------------------------------------------------
+# The parser and main
+# ----------------------------------------------------------------------------------------------
+
+_EPILOG = """\
+examples:
+  bengala tables build examples/lab.toml -o out/lab.tables
+  bengala tables show out/lab.tables
+  bengala sim examples/lab-obstacles.toml --json out/run.json --plot out/run.png
+  bengala plot field examples/lab.toml --room lab --door d1 -o out
+
+exit status: 0 ok; 1 a simulated order was not reached; 2 a bad file, option or id.
+Documentation: docs/commands.md, docs/file-formats.md."""
+
+
+def _add_build_options(p: argparse.ArgumentParser) -> None:
+    from host.tables import DEFAULT_SPACING, DEFAULT_TERMS
+
+    p.add_argument("--spacing", type=float, default=DEFAULT_SPACING, metavar="M",
+                   help=f"grid spacing [m], {SPACING_RANGE[0]:g} to {SPACING_RANGE[1]:g} "
+                        f"(default {DEFAULT_SPACING:g}); the grid is fitted to each room, so "
+                        "the actual spacing differs slightly")
+    p.add_argument("--terms", type=int, default=DEFAULT_TERMS, metavar="N",
+                   help=f"terms of the F0 series, {TERMS_RANGE[0]} to {TERMS_RANGE[1]} "
+                        f"(default {DEFAULT_TERMS})")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``bengala`` command."""
+    fmt = argparse.RawDescriptionHelpFormatter
+    top = _Parser(prog=PROG, formatter_class=fmt, epilog=_EPILOG,
+                  description="Harmonic-field navigation for an indoor AGV: build and inspect "
+                              "table images, run scenarios in the simulator, draw the field.")
+    top.add_argument("--version", action="version", version=f"{PROG} {_version()}")
+    top.set_defaults(func=None, help_of=top)
+    sub = top.add_subparsers(title="commands", metavar="COMMAND")
+
+    tables = sub.add_parser("tables", help="build or show a table image", formatter_class=fmt,
+                            description="Table images: F0 for every (room, door) of a "
+                                        "floorplan, block floating point, CRC-32.")
+    tables.set_defaults(func=None, help_of=tables)
+    tsub = tables.add_subparsers(title="commands", metavar="COMMAND")
+    build = tsub.add_parser("build", help="build the table image of a floorplan",
+                            description="Build F0 for every (room, door) of FLOORPLAN and "
+                                        "write the image to OUT (atomically).")
+    build.add_argument("floorplan", metavar="FLOORPLAN", help="floorplan TOML file")
+    build.add_argument("-o", "--output", metavar="OUT", required=True, help="image file to write")
+    _add_build_options(build)
+    build.set_defaults(func=_cmd_tables_build)
+    show = tsub.add_parser("show", help="check (CRC) and describe a table image",
+                           description="Parse IMAGE with the AGV's own parser (CRC-32 check) "
+                                       "and describe its header and tables.")
+    show.add_argument("image", metavar="IMAGE", help="table image file")
+    show.set_defaults(func=_cmd_tables_show)
+
+    sim = sub.add_parser("sim", help="run a scenario in the simulator",
+                         description="Run SCENARIO: the firmware planner and the emulated "
+                                     "drive and IR nodes on a virtual CAN bus. Exit status 0 "
+                                     "if every order was reached, 1 if not.")
+    sim.add_argument("scenario", metavar="SCENARIO", help="scenario TOML file")
+    sim.add_argument("--json", metavar="FILE", help="write the results as JSON")
+    sim.add_argument("--plot", metavar="FILE", help="draw the run (paper Fig. 7), e.g. run.png")
+    sim.set_defaults(func=_cmd_sim)
+
+    plot = sub.add_parser("plot", help="figures", description="Figures of the room fields.")
+    plot.set_defaults(func=None, help_of=plot)
+    psub = plot.add_subparsers(title="commands", metavar="COMMAND")
+    field = psub.add_parser("field", help="F0 surface and equipotentials (paper Figs. 5, 6)",
+                            description="Write DIR/<room>-<door>-field.png (F0 as a surface, "
+                                        "Fig. 5) and DIR/<room>-<door>-equipotentials.png "
+                                        "(equipotentials and grid, Fig. 6) for every "
+                                        "(room, door), or only those selected.")
+    field.add_argument("floorplan", metavar="FLOORPLAN", help="floorplan TOML file")
+    field.add_argument("--room", metavar="ID", help="only this room's tables")
+    field.add_argument("--door", metavar="ID", help="only this door's tables")
+    field.add_argument("-o", "--output", metavar="DIR", required=True,
+                       help="folder for the PNG files (created if missing)")
+    _add_build_options(field)
+    field.set_defaults(func=_cmd_plot_field)
+    return top
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``bengala`` command.
+
+    :param argv: the arguments (without the program name); ``sys.argv[1:]`` when None
+    :returns: the exit status (0 ok, 1 an order not reached, 2 a user error, 130 interrupted)
+    """
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:            # --help, --version
+        return e.code if isinstance(e.code, int) else 0
+    except UsageError as e:
+        _err(str(e))
+        return 2
+    if args.func is None:              # a command group without its command
+        args.help_of.print_help(sys.stderr)
+        return 2
+    try:
+        return args.func(args)
+    except (InputError, ImageError, UsageError) as e:
+        _err(str(e))
+        return 2
+    except KeyboardInterrupt:
+        _err("interrupted")
+        return 130
+    except BrokenPipeError:            # `bengala tables show X | head`
+        with contextlib.suppress(OSError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
