@@ -46,9 +46,9 @@ def green_grad(k, cx, cy, px, py, L2, W2):
                     while m < 512:
                         m <<= 1
                         q += 1
-                    if q < 0:
-                        ndx = dx >> -q
-                        ndy = dy >> -q
+                    if q < 0:                  # shift magnitudes: -5 >> 1 is -3
+                        ndx = dx >> -q if dx >= 0 else -(-dx >> -q)
+                        ndy = dy >> -q if dy >= 0 else -(-dy >> -q)
                     else:
                         ndx = dx << q
                         ndy = dy << q
@@ -121,9 +121,9 @@ def green_s(cx, cy, px, py, L2, W2):
                     while m < 256:
                         m <<= 1
                         q += 1
-                    if q < 0:
-                        ndx = dx >> -q
-                        ndy = dy >> -q
+                    if q < 0:                  # shift magnitudes: -5 >> 1 is -3
+                        ndx = dx >> -q if dx >= 0 else -(-dx >> -q)
+                        ndy = dy >> -q if dy >= 0 else -(-dy >> -q)
                     else:
                         ndx = dx << q
                         ndy = dy << q

@@ -288,15 +288,6 @@ def _assert_i31_flowed(planner: Planner) -> None:
     assert type(planner.odo.last_enc) is I31     # from a DRIVE_STATUS payload
 
 
-# The overflow found by this test in HEAD 8ac7ba6 (see the reason); any other overflow fails.
-_KNOWN = ("kernel.py", "green_grad")
-
-
-@pytest.mark.xfail(strict=True, raises=OverflowError, reason=(
-    "firmware/kernel.py green_grad, t1 = (a << 20) // r2 (line 60, and line 61): a = |ndx| "
-    "reaches 1024 because ndx = dx >> -q rounds a negative dx toward -inf (period 862: "
-    "dx = -65491, q = -6, m = 1023, ndx = -1024), so a << 20 = 2**30. Fix: shift the "
-    "magnitude, ndx = dx >> -q if dx >= 0 else -((-dx) >> -q), likewise ndy (and in green_s)."))
 def test_control_step_stays_in_31_bits(recorded: Recorded) -> None:
     rec = mp_replay.Reader(str(recorded.rec_path))
     planner = _i31_planner(rec, recorded.rec.image)
@@ -310,16 +301,14 @@ def test_control_step_stays_in_31_bits(recorded: Recorded) -> None:
                 lines += [frame_line(item[0], planner.tx_id[k], bytes(planner.tx_buf[k]))
                           for k in range(planner.tx_n)]
     except OverflowError as e:
-        _assert_i31_flowed(planner)
         tb = e.__traceback__
         where = None
         while tb is not None:
             code = tb.tb_frame.f_code
             if Path(code.co_filename).resolve().parent == ROOT / "firmware":
-                where = (Path(code.co_filename).name, code.co_name)
+                where = "%s:%d %s" % (Path(code.co_filename).name, tb.tb_lineno, code.co_name)
             tb = tb.tb_next
-        assert where == _KNOWN, "a new 31-bit overflow in %s: %s" % (where, e)
-        raise
+        pytest.fail("a 31-bit overflow in the control step at %s: %s" % (where, e))
     _assert_i31_flowed(planner)
     assert planner.field.n > 0
     assert lines == recorded.rec.output_lines()
