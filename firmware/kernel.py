@@ -5,8 +5,10 @@ A unit charge at c in [0, L] x [0, W] has 36 images (one ring of image cells): a
 Their sum G = -(1/2 pi) sum s_i ln|p - c_i| is 0 on the walls to ~0.5 % and harmonic inside,
 so a charge never moves the walls' or the door's potential (the paper's log r kernel does).
 
-The gradient normalises each image's offset to [2**9, 2**10) and divides twice (quotient and
-remainder) for 16-20 significant bits per term; the value normalises to [2**8, 2**9).
+The gradient normalises each image's offset to [2**11, 2**12) (12-bit direction) and divides
+in three steps for 14-18 significant bits per term: a charge next to a wall or in a corner is
+nearly cancelled by its nearest images far from it, and the sum keeps its accuracy only if
+the terms have it. The value normalises to [2**8, 2**9).
 Both functions work in config-frame units of 1/8 mm (the field passes them so; any unit works:
 K scales with it, S does not, since the 36 signs sum to 0). Normalising before squaring keeps
 every product below 2**30 whether the image is 1 cm or 90 m away.
@@ -40,10 +42,10 @@ def green_grad(k, cx, cy, px, py, L2, W2):
                     if m == 0:
                         continue
                     q = 0
-                    while m >= 1024:
+                    while m >= 4096:
                         m >>= 1
                         q -= 1
-                    while m < 512:
+                    while m < 2048:
                         m <<= 1
                         q += 1
                     if q < 0:                  # shift magnitudes: -5 >> 1 is -3
@@ -52,18 +54,26 @@ def green_grad(k, cx, cy, px, py, L2, W2):
                     else:
                         ndx = dx << q
                         ndy = dy << q
-                    r2 = ndx * ndx + ndy * ndy                  # < 2**21
+                    r2 = ndx * ndx + ndy * ndy                  # < 2**25
                     neg = sx * sy < 0
-                    # (dx, dy) / r**2 = (tx, ty) * 2**(q - 28): a quotient and 8 more bits
-                    # from its remainder, 16 to 20 significant bits
+                    # (dx, dy) / r**2 = (tx, ty) * 2**(q - 28): long division in three
+                    # steps (every dividend < 2**30), 14 to 18 significant bits
                     a = ndx if ndx >= 0 else -ndx
-                    t1 = (a << 20) // r2
-                    tx = (t1 << 8) + (((a << 20) - t1 * r2) << 8) // r2
+                    n = a << 18
+                    t = n // r2
+                    n = (n - t * r2) << 5
+                    t2 = n // r2
+                    n = (n - t2 * r2) << 5
+                    tx = (t << 10) + (t2 << 5) + n // r2
                     if (ndx < 0) != neg:
                         tx = -tx
                     a = ndy if ndy >= 0 else -ndy
-                    t1 = (a << 20) // r2
-                    ty = (t1 << 8) + (((a << 20) - t1 * r2) << 8) // r2
+                    n = a << 18
+                    t = n // r2
+                    n = (n - t * r2) << 5
+                    t2 = n // r2
+                    n = (n - t2 * r2) << 5
+                    ty = (t << 10) + (t2 << 5) + n // r2
                     if (ndy < 0) != neg:
                         ty = -ty
                     te = q - 28
@@ -73,7 +83,7 @@ def green_grad(k, cx, cy, px, py, L2, W2):
                         ke = te
                         continue
                     # align without losing bits: shift the coarser one left while the sum
-                    # keeps below 2**27 (terms are < 2**20), else the finer one right
+                    # keeps below 2**27 (terms are < 2**19), else the finer one right
                     d = te - ke
                     if d > 0:                      # the term is coarser
                         while d > 0 and absmax(tx, ty) < _M26:

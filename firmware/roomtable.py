@@ -42,6 +42,7 @@ class RoomTable:
         self.nx = t.nx
         self.ny = t.ny
         self.nbx = t.nbx
+        self.bl = t.block_log2                         # block size 2**bl nodes
         self.hx = t.hx_um                              # cell size [um]
         self.hy = t.hy_um
         self.ox_um = t.ox_mm * 1000                    # node (0, 0) [um]
@@ -89,12 +90,13 @@ class RoomTable:
         k += 2 * nx
         m01 = b[k] | (b[k + 1] << 8)
         m11 = b[k + 2] | (b[k + 3] << 8)
-        r0 = self.eoff + (j >> 3) * self.nbx
-        r1 = self.eoff + ((j + 1) >> 3) * self.nbx
-        e00 = b[r0 + (i >> 3)]
-        e10 = b[r0 + ((i + 1) >> 3)]
-        e01 = b[r1 + (i >> 3)]
-        e11 = b[r1 + ((i + 1) >> 3)]
+        bl = self.bl
+        r0 = self.eoff + (j >> bl) * self.nbx
+        r1 = self.eoff + ((j + 1) >> bl) * self.nbx
+        e00 = b[r0 + (i >> bl)]
+        e10 = b[r0 + ((i + 1) >> bl)]
+        e01 = b[r1 + (i >> bl)]
+        e11 = b[r1 + ((i + 1) >> bl)]
         e = e00
         if e10 < e:
             e = e10

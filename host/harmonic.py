@@ -26,7 +26,52 @@ SIDES = ("E", "W", "N", "S")
 
 def _series_east(x: np.ndarray, y: np.ndarray, L: float, W: float, a: float, b: float,
                  terms: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """v and its gradient on the grid x (nx,) by y (ny,) for a door on x = L; arrays (ny, nx)."""
+    """v and its gradient on the grid x (nx,) by y (ny,) for a door on x = L; arrays (ny, nx).
+
+    Along the door's wall, farther than L from the door, the terms of the series are O(1)
+    and cancel to values below 1e-16: there the series is replaced by the exact extension of
+    the region beyond a cut line (see :func:`_extend`)."""
+    v, vx, vy = _series_east_direct(x, y, L, W, a, b, terms)
+    for cut, below in ((a - L, True), (b + L, False)):
+        if (below and cut > 0) or (not below and cut < W):
+            m = (y < cut) if below else (y > cut)
+            if m.any():
+                ev, evx, evy = _extend(x, y[m], L, W, a, b, terms, cut, below)
+                v[m], vx[m], vy[m] = ev, evx, evy
+    return v, vx, vy
+
+
+def _extend(x, y, L, W, a, b, terms, cut, below, modes: int = 256):
+    """The field beyond the cut line y = cut, away from the door, from its values on the line.
+
+    Past the cut the region's walls x = 0, x = L and y = 0 (or y = W) are all at 0, so
+    v = sum_k c_k sin(k pi x / L) * sinh(k pi d / L) / sinh(k pi D / L), with d the distance to
+    the far wall and D that of the cut line: exact, and it decays without cancellation.
+    c_k are the sine coefficients of v on the cut line, where the series is still accurate
+    (it is one room-depth L from the door, so v there is ~e^-pi of its door value)."""
+    xs = (np.arange(1, modes) / modes) * L
+    line = _series_east_direct(xs, np.array([cut]), L, W, a, b, terms)[0][0]
+    k = np.arange(1, modes, dtype=float)[:, None]
+    c = (2.0 / modes) * (np.sin(k * np.pi * xs[None, :] / L) @ line)        # (K,)
+    q = k * np.pi / L
+    D = cut if below else W - cut
+    d = np.asarray(y, float) if below else W - np.asarray(y, float)
+    ex = np.exp(q * (d[None, :] - D))
+    den = 1.0 - np.exp(-2.0 * q * D)
+    sh = ex * (1.0 - np.exp(-2.0 * q * d[None, :])) / den                   # (K, ny)
+    ch = ex * (1.0 + np.exp(-2.0 * q * d[None, :])) / den
+    xr = np.asarray(x, float)[None, :]
+    sx = np.sin(q * xr)                                                     # (K, nx)
+    cx = np.cos(q * xr)
+    v = (sh * c[:, None]).T @ sx
+    vx = (sh * c[:, None]).T @ (cx * q)
+    vy = (ch * c[:, None] * q).T @ sx * (1.0 if below else -1.0)
+    return v, vx, vy
+
+
+def _series_east_direct(x: np.ndarray, y: np.ndarray, L: float, W: float, a: float, b: float,
+                        terms: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The paper's series as it stands (door on x = L)."""
     n = np.arange(1, terms + 1, dtype=float)[:, None]                  # (N, 1)
     k = n * np.pi / W
     e_n = 2.0 * (np.cos(k * a) - np.cos(k * b)) / (n * np.pi)          # (N, 1)

@@ -64,6 +64,9 @@ def make_grid(fp: Floorplan, room_id: str, door_id: str, spacing: float = DEFAUL
     r = fp.agv.radius
     ox, oy = room.x + r, room.y + r
     L, W = room.length - 2 * r, room.width - 2 * r
+    if min(L, W) < 2 * spacing:
+        raise InputError(fp.source, f"rooms.{room_id}", f"too small for the AGV and a "
+                         f"{spacing:.2f} m grid: the centre's free area is {L:.2f} x {W:.2f} m")
     nx = max(3, round(L / spacing) + 1)
     ny = max(3, round(W / spacing) + 1)
     hx_um = round(L * 1e6 / (nx - 1))
@@ -76,14 +79,13 @@ def make_grid(fp: Floorplan, room_id: str, door_id: str, spacing: float = DEFAUL
     return Grid(room_id, door_id, ds.wall, ox, oy, nx, ny, hx_um, hy_um, a, b)
 
 
-def quantize(v: np.ndarray, source: str = "", what: str = "") -> tuple[np.ndarray, np.ndarray]:
-    """Block floating point (FMT_BFP16): per 8x8 block an exponent e, per node a u16 mantissa.
+def quantize(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Block floating point (FMT_BFP16): per 4x4 block an exponent e, per node a u16 mantissa.
 
     ``e`` is the largest value with ``max(v in block) * 2**e <= 65535``, so the largest node of
-    every block keeps 16 significant bits and the smallest non-zero ones 12 or more.
+    every block keeps 16 significant bits and the others 16 - log2(block max / node) bits.
 
     :return: (exponents (nby, nbx) uint8, mantissas (ny, nx) uint16)
-    :raises InputError: when a block's values are below 2**-240 (a room far too elongated)
     """
     ny, nx = v.shape
     bs = 1 << tf.BLOCK_LOG2
@@ -94,15 +96,12 @@ def quantize(v: np.ndarray, source: str = "", what: str = "") -> tuple[np.ndarra
         for bi in range(nbx):
             blk = v[bj * bs:(bj + 1) * bs, bi * bs:(bi + 1) * bs]
             vmax = float(blk.max())
-            if vmax <= 0.0:
+            if vmax <= 0.0:                       # boundary nodes only
                 exps[bj, bi] = tf.MAX_EXPONENT
                 continue
-            e = math.floor(math.log2(65535.0 / vmax))
+            e = min(tf.MAX_EXPONENT, math.floor(math.log2(65535.0 / vmax)))
             while vmax * 2.0 ** e > 65535.0:      # guard the floor against rounding
                 e -= 1
-            if e > tf.MAX_EXPONENT:
-                raise InputError(source, what, "the field falls below 2**-240 of the door value "
-                                 "here (a room this elongated needs splitting into shorter rooms)")
             exps[bj, bi] = e
             man[bj * bs:(bj + 1) * bs, bi * bs:(bi + 1) * bs] = np.rint(blk * 2.0 ** e)
     return exps, man
@@ -146,7 +145,11 @@ def build_tables(fp: Floorplan, spacing: float = DEFAULT_SPACING, terms: int = D
     for room_id, door_id in (progress(pairs) if progress else pairs):
         g = make_grid(fp, room_id, door_id, spacing)
         v = harmonic.node_values(g.side, g.L, g.W, g.a, g.b, g.nx, g.ny, terms)
-        exps, man = quantize(v, fp.source, f"rooms.{room_id} (door {door_id})")
+        if float(v[1:-1, 1:-1].min()) < 65535.0 * 2.0 ** -tf.MAX_EXPONENT:
+            raise InputError(fp.source, f"rooms.{room_id} (door {door_id})",
+                             "the field falls below 2**-240 of the door value here (a room "
+                             "this elongated needs splitting into shorter rooms)")
+        exps, man = quantize(v)
         out.append(BuiltTable(g, v, exps, man))
     return out
 

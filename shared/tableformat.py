@@ -7,14 +7,16 @@ Layout, version 1 (all little-endian; see docs/table-image.md for the why of eac
     door records     16 bytes each   DOOR_FMT   x_mm, y_mm, width_mm, room_a, room_b (0xFF: none)
     table records    48 bytes each   TABLE_FMT  one per (room, door): the grid and where its data is
     name table       u8 length + UTF-8 bytes, rooms first, then doors
-    payloads         per table: block exponents (u8, one per 8x8 block), then mantissas (u16 LE)
+    payloads         per table: block exponents (u8, one per 4x4 block), then mantissas (u16 LE)
     CRC-32           u32 over every byte before it (zlib/binascii polynomial)
 
 Number format ``FMT_BFP16`` (block floating point): the value of node (i, j) is
-``v = m[j*nx + i] * 2**-e[(j >> 3) * nbx + (i >> 3)]`` where ``v = F0 / u0`` lies in [0, 1]
-(``u0 < 0`` is the door potential, so ``F0 = u0 * v``), ``m`` is a u16 and ``e`` a u8. One
-exponent per block keeps 12 or more significant bits in every cell even where F0 has decayed
-to 1e-40 of ``u0`` at the far end of a corridor, which a plain Q16.16 table cannot (it would be 0).
+``v = m[j*nx + i] * 2**-e[(j >> b) * nbx + (i >> b)]`` with ``b = block_log2`` (2: 4x4 blocks),
+where ``v = F0 / u0`` lies in [0, 1] (``u0 < 0`` is the door potential, so ``F0 = u0 * v``),
+``m`` is a u16 and ``e`` a u8. The largest node of a block keeps 16 significant bits and every
+other node 16 - log2(block max / node): 12 or more wherever F0 changes less than 16-fold over
+4 nodes, which holds in every room at least 1.0 m wide at 0.10 m spacing, even where F0 has
+decayed to 1e-40 of ``u0`` at the far end of a corridor (a plain Q16.16 table would be 0).
 
 The parser is MicroPython-compatible (``struct`` at load time only, never in the control loop).
 """
@@ -25,6 +27,8 @@ try:
     from binascii import crc32
 except ImportError:  # pragma: no cover - every supported port has binascii.crc32
     from zlib import crc32
+
+_StructError = getattr(struct, "error", ValueError)   # MicroPython raises ValueError
 
 MAGIC = b"BGLA"
 VERSION = 1
@@ -41,7 +45,7 @@ TABLE_FMT = "<BBBBHHiiIIHHhBBiiII"
 TABLE_LEN = 48
 NO_ROOM = 0xFF
 FMT_BFP16 = 1
-BLOCK_LOG2 = 3
+BLOCK_LOG2 = 2
 MAX_EXPONENT = 255
 
 # door_side: which edge of the configuration-space grid holds the door segment
@@ -84,6 +88,14 @@ class Image:
     """A parsed, CRC-checked table image (the bytes stay where they are: flash or RAM)."""
 
     def __init__(self, buf):
+        try:
+            self._parse(buf)
+        except ImageError:
+            raise
+        except (IndexError, ValueError, UnicodeError, _StructError) as e:
+            raise ImageError("malformed table image (%s)" % e)
+
+    def _parse(self, buf):
         self.buf = buf
         n = len(buf)
         if n < FILE_LEN + 4:

@@ -73,9 +73,13 @@ def reference_descent(built: BuiltTable, charges, x: float, y: float) -> tuple[f
     """grad v (bilinear, float64 nodes) + sum b K [K in 1/mm] at the config point (x, y) [m]."""
     g, v = built.grid, built.v
     hx, hy = g.hx_um * 1e-6, g.hy_um * 1e-6
-    i = min(int(x / hx), g.nx - 2)
-    j = min(int(y / hy), g.ny - 2)
-    tx, ty = x / hx - i, y / hy - j
+    # the cell as the firmware finds it, from the point in whole micrometres: the bilinear
+    # gradient jumps across cell edges, so a point on an edge must land in the same cell
+    u = round((g.ox + x) * 1e6) - round(g.ox * 1000) * 1000
+    w = round((g.oy + y) * 1e6) - round(g.oy * 1000) * 1000
+    i = min(max(u, 0) // g.hx_um, g.nx - 2)
+    j = min(max(w, 0) // g.hy_um, g.ny - 2)
+    tx, ty = u * 1e-6 / hx - i, w * 1e-6 / hy - j
     gx = ((1 - ty) * (v[j, i + 1] - v[j, i]) + ty * (v[j + 1, i + 1] - v[j + 1, i])) / hx
     gy = ((1 - tx) * (v[j + 1, i] - v[j, i]) + tx * (v[j + 1, i + 1] - v[j, i + 1])) / hy
     L, W = g.L, g.W
@@ -95,6 +99,21 @@ def reference_descent(built: BuiltTable, charges, x: float, y: float) -> tuple[f
             (y > W - hy and gy > 0 and not (g.side == "N" and door)):
         gy = 0.0
     return gx, gy
+
+
+def term_magnitudes(built: BuiltTable, charges, x: float, y: float) -> float:
+    """Sum of the magnitudes of every term the firmware adds at (x, y): |grad v| and each of
+    the 36 image terms of every charge. Over |result| it is the sum's condition number: where
+    terms cancel (a saddle, or a charge near a wall or a corner seen from far, whose images
+    nearly cancel) no finite precision gives the direction."""
+    gx, gy = reference_descent(built, [], x, y)
+    total = math.hypot(gx, gy)
+    g = built.grid
+    for cx, cy, b in charges:
+        ix, iy, s = harmonic.images(cx, cy, g.L, g.W)
+        dx, dy = (x - ix) * 1000.0, (y - iy) * 1000.0
+        total += b * float((1.0 / np.sqrt(dx * dx + dy * dy)).sum())
+    return total
 
 
 def angle_deg(a, b) -> float:

@@ -165,19 +165,11 @@ def test_a_room_far_too_elongated_is_refused() -> None:
     assert "2**-240" in e.reason and "splitting" in e.reason
 
 
-@pytest.mark.xfail(strict=True, raises=OverflowError,
-                   reason="host.tables.quantize: a block whose largest value is subnormal "
-                          "(a 120 m x 1 m corridor) makes 65535 / vmax infinite: OverflowError "
-                          "instead of InputError")
 def test_a_corridor_whose_field_goes_subnormal_is_refused_too() -> None:
     with pytest.raises(InputError):
         build_tables(corridor(120.0, 1.0))
 
 
-@pytest.mark.xfail(strict=True,
-                   reason="the F0 series (host/harmonic.py, 500 terms) cannot resolve a door in a "
-                          "long wall of a corridor: far from the door its sum is rounding and "
-                          "truncation noise, negative at places, and node_values clips it to 0")
 def test_a_door_in_the_long_wall_of_a_corridor_leaves_no_node_without_field() -> None:
     """20 m x 2 m, door in the north wall 1.5 m from the west end. Every interior node of F0 is
     strictly positive (maximum principle), so every node must keep a non-zero value: a zero
@@ -187,10 +179,6 @@ def test_a_door_in_the_long_wall_of_a_corridor_leaves_no_node_without_field() ->
     assert np.all(t.v[1:-1, 1:-1] > 0)
 
 
-@pytest.mark.xfail(strict=True,
-                   reason="FMT_BFP16's promise of 12 significant bits in every cell holds only "
-                          "where F0 varies < 16x across a block; in a 10 m x 1 m corridor it "
-                          "falls ~150x across 8 nodes (exp(-pi * 0.8 / 0.5))")
 def test_every_node_of_a_narrow_corridor_keeps_12_bits() -> None:
     (t,) = build_tables(corridor(10.0, 1.0))
     nz = t.v > 0
