@@ -22,6 +22,8 @@ class Config:
         self.slow_mm = 600              # full speed only when every reading is beyond [mm]
         self.wall_tol_mm = 60           # obstacle points this close to a known wall are the wall
         self.kappa_q8 = 384             # charge strength factor kappa, Q8 (1.5)
+        self.beta_q4 = 15               # A_N budget: charges' value <= beta * v at the robot,
+        #                                 Q4 (15/16); 0 = no budget (A_N = 1)
         self.guard_mm = 300             # rho: radius to keep clear around an obstacle point
         self.arrive_mm = 20             # door reached within this distance of its segment [mm]
         self.max_charges = 64

@@ -4,7 +4,8 @@ With u0 = -1 the room table holds v = F0/u0 in [0, 1] (1 on the door, 0 on the w
 configuration space) and the charge kernel G is the rectangle's Green's function
 (firmware/kernel.py), so F_N = -A_N v + sum_j a_j G_j and its descent direction is
 
-    D = grad v + (1/A_N) sum_j b_j K_j,  b_j = 1000 a_j / (2 pi),  K_j = sum_i s_i (p - c_ij)/|p - c_ij|^2 [1/mm]
+    D = grad v + (1/A_N) sum_j b_j K_j,   b_j = 1000 a_j / (2 pi),
+    K_j = sum_i s_i (p - c_ij) / |p - c_ij|**2   [1/mm]
 
 The policy for A_c and A_N (docs/navigation.md has the reasoning and the figures):
 
@@ -16,9 +17,10 @@ The policy for A_c and A_N (docs/navigation.md has the reasoning and the figures
 * Covered points add nothing: when the descent at the guard point (rho from p toward the
   robot) already leads away from p, the charges in place hold p off, and another charge would
   only pile up potential.
-* A_N = max(1, C / (3/4 v)) at the robot, every step, where C is the charges' value there:
-  F_N(robot) <= -A_N v / 4 < 0, so the robot is never inside the region where charges outweigh
-  the room field, and no wall (F_N = 0 there: the Green's kernel keeps it) is below the robot.
+* A_N = max(1, C / (beta v)) at the robot, every step (beta = 15/16), where C is the charges'
+  value there: F_N(robot) <= -(1 - beta) A_N v < 0, so the robot is never inside the region
+  where charges outweigh the room field, and no wall (F_N = 0 there: the Green's kernel keeps
+  it) is below the robot.
   This is the paper's "A_N grows with the number of charges", computed afresh each step so that
   charges far behind the robot do not weaken the ones in front of it for good.
 
@@ -46,14 +48,15 @@ class Field:
     :param max_charges: capacity of the charge lists (allocated here, once)
     :param guard_mm: guard radius rho around an obstacle point [mm] (AGV radius + margin)
     :param kappa_q8: kappa, Q8 (384 = 1.5)
+    :param beta_q4: the A_N budget beta, Q4 (15 = 15/16); 0 keeps A_N = 1
     """
 
-    def __init__(self, image, max_charges=64, guard_mm=300, kappa_q8=384):
+    def __init__(self, image, max_charges=64, guard_mm=300, kappa_q8=384, beta_q4=15):
         self.tab = RoomTable(image)
         self.max_charges = max_charges
         self.guard_mm = guard_mm
         self.kr = (kappa_q8 * guard_mm) >> 8        # kappa * rho [mm]
-        self.beta_q4 = 15                           # budget beta, Q4: C <= beta v at the robot
+        self.beta_q4 = beta_q4                      # budget beta, Q4: C <= beta v at the robot
         self.wm = 8192                              # charge weight 1/A_N = wm * 2**we
         self.we = -13
         self.cx = [0] * max_charges                 # charge position [1/8 mm], config frame
@@ -141,7 +144,7 @@ class Field:
         """A_N for this step from the robot's position -> charge weight 1/A_N = wm * 2**we."""
         self.wm = 8192
         self.we = -13
-        if self.n == 0:
+        if self.n == 0 or self.beta_q4 == 0:
             return
         self._charges_value(rx_um, ry_um)
         r1 = self.r1

@@ -25,7 +25,7 @@ class Planner:
                              % (image.radius_mm, cfg.radius_mm))
         self.image = image
         self.cfg = cfg
-        self.field = Field(image, cfg.max_charges, cfg.guard_mm, cfg.kappa_q8)
+        self.field = Field(image, cfg.max_charges, cfg.guard_mm, cfg.kappa_q8, cfg.beta_q4)
         self.stick = Stick(cfg)
         self.odo = Odometry(cfg)
         self.ctl = Control(cfg)

@@ -93,18 +93,21 @@ def _door_distance(fp, door_id: str, room_id: str, x: float, y: float) -> tuple[
 
 
 def run_scenario(scn: Scenario, image: bytes | None = None, record_frames: bool = False,
-                 progress=None) -> RunResult:
+                 progress=None, tune=None) -> RunResult:
     """Drive the scenario's orders one after another; returns per-order results and traces.
 
     :param image: prebuilt table image for the scenario's floorplan (built here if None)
     :param progress: optional callable(t_s) called every simulated second
+    :param tune: optional callable(cfg) that changes the firmware's Config before the run
+        (parameter sweeps: scripts/sweep_policy.py)
     """
     fp = scn.floorplan
     agv = fp.agv
     img = Image(image if image is not None else build_image(fp))
     cfg = firmware_config(agv)
+    if tune is not None:
+        tune(cfg)
     planner = Planner(img, cfg)
-    planner.field.beta_q4 = getattr(cfg, "beta_q4", planner.field.beta_q4)
     world = make_world(scn)
     body = Body(scn.start.x, scn.start.y, math.radians(scn.start.heading_deg),
                 wheelbase=agv.wheelbase, offset=agv.wheelbase / 2)
