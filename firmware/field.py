@@ -29,7 +29,7 @@ Nothing here allocates after ``__init__``; every intermediate stays below 2**30.
 
 from firmware.bfloat import Acc, Norm, norm14
 from firmware.fixmath import absmax, isqrt, nshift
-from firmware.kernel import green_grad, green_s
+from firmware.kernel import green
 from firmware.roomtable import RoomTable
 
 try:
@@ -100,7 +100,7 @@ class Field:
         we = self.we
         for j in range(self.n):
             bm = self.bm[j]
-            green_grad(k, self.cx[j], self.cy[j], px, py, self.L2, self.W2)
+            green(k, self.cx[j], self.cy[j], px, py, self.L2, self.W2, True)
             s = nshift(absmax(k.x, k.y), 14)
             # K in 1/(1/8 mm) = K [1/mm] / 8: hence the + 3
             a.add((((k.x >> s) * bm) >> 14) * wm, (((k.y >> s) * bm) >> 14) * wm,
@@ -133,7 +133,7 @@ class Field:
         px = (x_um - t.ox_um) // 125                 # [1/8 mm]; S does not depend on the
         py = (y_um - t.oy_um) // 125                 # unit (the 36 signs sum to 0)
         for j in range(self.n):
-            sj = -green_s(self.cx[j], self.cy[j], px, py, self.L2, self.W2)
+            sj = -green(self.kk, self.cx[j], self.cy[j], px, py, self.L2, self.W2, False)
             if sj <= 0:
                 continue
             s = nshift(sj, 14)

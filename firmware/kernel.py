@@ -8,8 +8,8 @@ so a charge never moves the walls' or the door's potential (the paper's log r ke
 The gradient normalises each image's offset to [2**11, 2**12) (12-bit direction) and divides
 in three steps for 14-18 significant bits per term: a charge next to a wall or in a corner is
 nearly cancelled by its nearest images far from it, and the sum keeps its accuracy only if
-the terms have it. The value normalises to [2**8, 2**9).
-Both functions work in config-frame units of 1/8 mm (the field passes them so; any unit works:
+the terms have it.
+The kernel works in config-frame units of 1/8 mm (the field passes them so; any unit works:
 K scales with it, S does not, since the 36 signs sum to 0). Normalising before squaring keeps
 every product below 2**30 whether the image is 1 cm or 90 m away.
 """
@@ -25,13 +25,17 @@ except ImportError:
 _M26 = const(1 << 26)
 
 
-def green_grad(k, cx, cy, px, py, L2, W2):
-    """K = sum_i s_i (p - c_i) / |p - c_i|**2 [1/unit] -> k.x, k.y, k.e (block float, < 2**28).
+def green(k, cx, cy, px, py, L2, W2, grad):
+    """The kernel of a unit charge at c, seen from p; ``L2``, ``W2``: twice the extents.
 
-    ``L2``, ``W2``: twice the rectangle's extents [unit]."""
+    grad true: K = sum_i s_i (p - c_i) / |p - c_i|**2 [1/unit] -> k.x, k.y, k.e (block float,
+    < 2**28); returns 0. grad false: returns S = sum_i s_i log2(|p - c_i|**2) in Q16, so that
+    G = -(ln 2 / 4 pi) S 2**-16 (S < 0 inside, ~0 on the walls, |S| < 2**22).
+    """
     kx = 0
     ky = 0
     ke = 0
+    acc = 0
     for mx in (-1, 0, 1):
         for sx in (1, -1):
             dx = px - (sx * cx + mx * L2)
@@ -56,6 +60,10 @@ def green_grad(k, cx, cy, px, py, L2, W2):
                         ndy = dy << q
                     r2 = ndx * ndx + ndy * ndy                  # < 2**25
                     neg = sx * sy < 0
+                    if not grad:
+                        lg = log2_q16(r2) - (q << 17)
+                        acc = acc - lg if neg else acc + lg
+                        continue
                     # (dx, dy) / r**2 = (tx, ty) * 2**(q - 28): long division in three
                     # steps (every dividend < 2**30), 14 to 18 significant bits
                     a = ndx if ndx >= 0 else -ndx
@@ -108,38 +116,4 @@ def green_grad(k, cx, cy, px, py, L2, W2):
     k.x = kx
     k.y = ky
     k.e = ke
-
-
-def green_s(cx, cy, px, py, L2, W2):
-    """S = sum_i s_i log2(|p - c_i|**2) in Q16, so that G = -(ln 2 / 4 pi) S 2**-16.
-
-    S < 0 inside the rectangle (G > 0), ~0 on its walls; |S| < 2**22."""
-    acc = 0
-    for mx in (-1, 0, 1):
-        for sx in (1, -1):
-            dx = px - (sx * cx + mx * L2)
-            for my in (-1, 0, 1):
-                for sy in (1, -1):
-                    dy = py - (sy * cy + my * W2)
-                    m = absmax(dx, dy)
-                    if m == 0:
-                        continue
-                    q = 0
-                    while m >= 512:
-                        m >>= 1
-                        q -= 1
-                    while m < 256:
-                        m <<= 1
-                        q += 1
-                    if q < 0:                  # shift magnitudes: -5 >> 1 is -3
-                        ndx = dx >> -q if dx >= 0 else -(-dx >> -q)
-                        ndy = dy >> -q if dy >= 0 else -(-dy >> -q)
-                    else:
-                        ndx = dx << q
-                        ndy = dy << q
-                    lg = log2_q16(ndx * ndx + ndy * ndy) - (q << 17)
-                    if sx * sy > 0:
-                        acc += lg
-                    else:
-                        acc -= lg
     return acc

@@ -70,8 +70,9 @@ _MISSING: Any = object()
 _BARE_KEY_RE = re.compile(r"[A-Za-z0-9_-]+")
 
 
-def quote(s: str, limit: int = 40) -> str:
-    """``s`` as a TOML basic string for messages: escaped, on one line, at most ``limit`` chars."""
+def quote(s: str, limit: int | None = 40) -> str:
+    """``s`` as a TOML basic string: escaped, on one line, at most ``limit`` characters (for
+    messages; ``None`` keeps it whole, for writing files)."""
     return _toml_string(s, limit)
 
 
@@ -80,9 +81,9 @@ def _key_part(name: str) -> str:
     return name if _BARE_KEY_RE.fullmatch(name) else _toml_string(name)
 
 
-def _toml_string(s: str, limit: int = 40) -> str:
+def _toml_string(s: str, limit: int | None = 40) -> str:
     """``s`` as a TOML basic string, shortened to about ``limit`` characters for messages."""
-    if len(s) > limit:
+    if limit is not None and len(s) > limit:
         s = s[:limit] + "..."
     out = []
     for ch in s:

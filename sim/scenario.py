@@ -466,18 +466,8 @@ def load_scenario(path: str | PathLike[str]) -> Scenario:
 
 
 def _str(s: str) -> str:
-    """A TOML basic string."""
-    out = []
-    for ch in s:
-        if ch == '"':
-            out.append('\\"')
-        elif ch == "\\":
-            out.append("\\\\")
-        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
-            out.append(f"\\u{ord(ch):04X}")
-        else:
-            out.append(ch)
-    return '"' + "".join(out) + '"'
+    """A TOML basic string, whole."""
+    return quote(s, None)
 
 
 def _num(v: float) -> str:

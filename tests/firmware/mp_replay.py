@@ -80,8 +80,6 @@ class Reader:
 def build(rec, image_bytes):
     """The planner of a recording, posed and given its order."""
     planner = Planner(Image(image_bytes), rec.cfg)
-    if hasattr(rec.cfg, "beta_q4"):          # as sim/runner.py does
-        planner.field.beta_q4 = rec.cfg.beta_q4
     planner.set_pose(rec.pose[0], rec.pose[1], rec.pose[2])
     if not planner.go_door(rec.order[0], rec.order[1]):
         raise ValueError("no table for room %d, door %d" % rec.order)
