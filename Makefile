@@ -33,6 +33,7 @@ test-thorough: setup
 bench: setup
 	$(BIN)/python scripts/bench_fixed_point.py
 	$(BIN)/python scripts/bench_one_room.py --scenarios 100 --seed 1
+	PATH=$(CURDIR)/$(BIN):$$PATH $(BIN)/python scripts/bench_step_cost.py
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .hypothesis
