@@ -2,7 +2,8 @@
 
 For each random room (length 2-30 m, width 1.5-12 m, aspect <= 20, a door on any wall):
   * angle between the firmware's descent direction and the float64 evaluation of the same
-    navigation function (bilinear F0 + Green's-function charges): the fixed-point error;
+    navigation function (bilinear F0 + Green's-function charges): the fixed-point error, at
+    all points and where the sum is well conditioned (its terms' magnitudes < 100 x its own);
   * angle against the analytic gradient of the F0 series (no charges): the grid's
     discretisation error, reported overall and away from the door (> 0.5 m from it);
   * valid-gradient coverage: share of interior grid nodes from which descent along the
@@ -23,7 +24,8 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from tests.firmware.field_reference import (  # noqa: E402
-    angle_deg, descend, firmware_field, random_charges, random_room, reference_descent)
+    angle_deg, descend, firmware_field, random_charges, random_room, reference_descent,
+    term_magnitudes)
 from host import harmonic  # noqa: E402
 
 
@@ -35,7 +37,7 @@ def main() -> int:
     ap.add_argument("--cells", type=int, default=400, help="start cells per room (0: all)")
     a = ap.parse_args()
     rng = np.random.default_rng(a.seed)
-    fx, an, an_far, reached, total = [], [], [], 0, 0
+    fx, fx_cond, an, an_far, reached, total = [], [], [], [], 0, 0
     t0 = time.perf_counter()
     for k in range(a.rooms):
         room = random_room(rng)
@@ -49,7 +51,10 @@ def main() -> int:
             ref = reference_descent(built, charges, x, y)
             field.descent(round((g.ox + x) * 1e6), round((g.oy + y) * 1e6))
             if math.hypot(*ref) > 0:
-                fx.append(angle_deg((field.dx, field.dy), ref))
+                d = angle_deg((field.dx, field.dy), ref)
+                fx.append(d)
+                if math.hypot(*ref) * 100 >= term_magnitudes(built, charges, x, y):
+                    fx_cond.append(d)
         # analytic, without charges
         saved = field.n
         field.n = 0
@@ -79,7 +84,9 @@ def main() -> int:
         v = np.array(v)
         return f"median {np.median(v):.4f}  p99 {np.percentile(v, 99):.4f}  max {v.max():.4f}"
 
-    print(f"fixed point vs float64, same function ({len(fx)} points): {stats(fx)} deg")
+    print(f"fixed point vs float64, same function, all ({len(fx)} points): {stats(fx)} deg")
+    print(f"  where well conditioned, terms < 100 x result ({len(fx_cond)} points): "
+          f"{stats(fx_cond)} deg")
     print(f"grid vs analytic F0 gradient, all ({len(an)} points): {stats(an)} deg")
     print(f"grid vs analytic, > 0.5 m from the door ({len(an_far)} points): {stats(an_far)} deg")
     print(f"valid-gradient coverage: {reached}/{total} = {100 * reached / total:.3f} %")
