@@ -9,11 +9,13 @@ one parameter changed at a time, so that every choice in docs/navigation.md has 
   kappa-1.0      kappa 1.0       kappa-3.0   kappa 3.0
   guard+100      guard = radius + 100 mm
   no-reflex      the stick's protective back-off disabled
+  fan-160        the 7 IR sensors spread over 160 deg instead of 90 (a floorplan [agv] setting)
 
 Usage: python scripts/sweep_policy.py [--scenarios 40] [--seed 1] [--jobs 2] [--only NAME ...]
 """
 
 import argparse
+import dataclasses
 import os
 import statistics
 import sys
@@ -32,6 +34,7 @@ VARIANTS = {
     "kappa-3.0": {"kappa_q8": 768},
     "guard+100": {"guard_mm": 350},
     "no-reflex": {"stop_mm": -1},
+    "fan-160": {"agv": {"fan_deg": 160.0}},
 }
 
 
@@ -40,10 +43,16 @@ def _one(args):
 
     def tune(cfg):
         for k, v in changes.items():
-            setattr(cfg, k, v)
+            if k != "agv":
+                setattr(cfg, k, v)
 
-    g = random_scenario(seed)
-    o = run_scenario(g.scenario, tune=tune).orders[0]
+    scn = random_scenario(seed).scenario
+    if "agv" in changes:             # a vehicle change: the simulator's sensors move too
+        fp = scn.floorplan
+        scn = dataclasses.replace(
+            scn, floorplan=dataclasses.replace(fp, agv=dataclasses.replace(fp.agv,
+                                                                           **changes["agv"])))
+    o = run_scenario(scn, tune=tune).orders[0]
     return o.reached, o.collisions, o.outcome, o.path_length_m
 
 
