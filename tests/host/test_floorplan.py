@@ -14,6 +14,8 @@ import pytest
 from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
+from tests.mutation import mutate
+
 from host.errors import InputError
 from host.floorplan import Agv, Door, DoorSide, Floorplan, Room, load_floorplan, parse_floorplan
 
@@ -483,39 +485,10 @@ toml_values = st.recursive(
 )
 
 
-def all_paths(obj: Any, prefix: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
-    out = [prefix] if prefix else []
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            out += all_paths(v, prefix + (k,))
-    elif isinstance(obj, list):
-        for i, v in enumerate(obj):
-            out += all_paths(v, prefix + (i,))
-    return out
-
-
 @st.composite
 def mutated(draw: st.DrawFn, base: dict[str, Any]) -> dict[str, Any]:
     data = copy.deepcopy(base)
-    for _ in range(draw(st.integers(1, 3))):
-        paths = all_paths(data)
-        if not paths:
-            break
-        path = draw(st.sampled_from(paths))
-        parent: Any = data
-        for p in path[:-1]:
-            parent = parent[p]
-        op = draw(st.sampled_from(["delete", "replace", "replace", "number", "add"]))
-        if op == "delete":
-            del parent[path[-1]]
-        elif op == "replace":
-            parent[path[-1]] = draw(toml_values)
-        elif op == "number":
-            parent[path[-1]] = draw(st.floats() | st.integers(-20, 20))
-        elif isinstance(parent, dict):
-            parent[draw(st.text(max_size=6))] = draw(toml_values)
-        else:
-            parent.append(draw(toml_values))
+    mutate(draw, data, toml_values)
     return data
 
 
