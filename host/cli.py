@@ -4,7 +4,7 @@ Subcommands::
 
     bengala tables build FLOORPLAN -o OUT [--spacing M] [--terms N]   build the table image
     bengala tables show IMAGE                                         check and describe an image
-    bengala sim SCENARIO [--json FILE] [--plot FILE]                  run a scenario
+    bengala sim SCENARIO [--json FILE] [--plot FILE] [--log FILE]     run a scenario
     bengala plot field FLOORPLAN [--room ID] [--door ID] -o DIR       figures of F0 (Figs. 5, 6)
 
 Exit status: 0 success; 1 a simulation in which some order was not reached; 2 a user error
@@ -347,6 +347,8 @@ def _cmd_sim(a: argparse.Namespace) -> int:
     plot_path = Path(a.plot) if a.plot else None
     if json_path:
         _check_writable(json_path, "--json")
+    if a.log:
+        _check_writable(Path(a.log), "--log")
     if plot_path:
         _check_writable(plot_path, "--plot")
         if plot_path.suffix.lower() not in _plot_formats():
@@ -361,7 +363,8 @@ def _cmd_sim(a: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     with tqdm(total=scn.sim.time_limit_s, desc="sim", unit="s", disable=not _tty(),
               bar_format="{desc}: {n:.0f}/{total:.0f} s simulated [{elapsed}]") as bar:
-        result = run_scenario(scn, progress=lambda t_s: bar.update(t_s - bar.n))
+        result = run_scenario(scn, progress=lambda t_s: bar.update(t_s - bar.n),
+                              log_path=a.log)
     wall = time.perf_counter() - t0
     report = run_report(result)
 
@@ -388,6 +391,8 @@ def _cmd_sim(a: argparse.Namespace) -> int:
         text = json.dumps(report, indent=2, allow_nan=False) + "\n"
         _write_atomic(json_path, _bytes_writer(text.encode()), "--json")
         print(f"wrote {json_path}")
+    if a.log:
+        print(f"wrote {a.log} ({result.frames} frames)")
     if plot_path:
         from host.plots import plot_run
 
@@ -522,6 +527,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("scenario", metavar="SCENARIO", help="scenario TOML file")
     sim.add_argument("--json", metavar="FILE", help="write the results as JSON")
     sim.add_argument("--plot", metavar="FILE", help="draw the run (paper Fig. 7), e.g. run.png")
+    sim.add_argument("--log", metavar="FILE",
+                     help="capture every CAN frame (.log: candump format, for cantools decode "
+                          "and can.player; .asc, .blf, .csv also work), simulated timestamps")
     sim.set_defaults(func=_cmd_sim)
 
     plot = sub.add_parser("plot", help="figures", description="Figures of the room fields.")

@@ -93,13 +93,16 @@ def _door_distance(fp, door_id: str, room_id: str, x: float, y: float) -> tuple[
 
 
 def run_scenario(scn: Scenario, image: bytes | None = None, record_frames: bool = False,
-                 progress=None, tune=None) -> RunResult:
+                 progress=None, tune=None, log_path: str | None = None) -> RunResult:
     """Drive the scenario's orders one after another; returns per-order results and traces.
 
     :param image: prebuilt table image for the scenario's floorplan (built here if None)
     :param progress: optional callable(t_s) called every simulated second
     :param tune: optional callable(cfg) that changes the firmware's Config before the run
         (parameter sweeps: scripts/sweep_policy.py)
+    :param log_path: write every frame on the bus there, in the format python-can's Logger
+        picks by the suffix (.log: candump -L, readable by ``cantools decode`` and
+        ``python -m can.player``), stamped with simulated time
     """
     fp = scn.floorplan
     agv = fp.agv
@@ -114,8 +117,9 @@ def run_scenario(scn: Scenario, image: bytes | None = None, record_frames: bool 
     rng = np.random.default_rng(scn.sim.seed)
     channel = "bengala-" + uuid.uuid4().hex
     buses = [can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
-             for _ in range(4)]
-    sim_bus, drive_bus, ir_bus, fw_bus = buses
+             for _ in range(5)]
+    sim_bus, drive_bus, ir_bus, fw_bus, tap = buses
+    logger = can.Logger(log_path) if log_path else None
     drive = DriveNode(drive_bus, body, agv)
     ir = IrNode(ir_bus, body, world, agv, scn.sim.sensor_noise_m, rng)
     hal = CanHal(fw_bus, planner)
@@ -153,7 +157,12 @@ def run_scenario(scn: Scenario, image: bytes | None = None, record_frames: bool 
                 ir.service()
                 hal.service(record=record_frames)
                 drive.service()
-                frames += 4
+                while (m := tap.recv(timeout=0)) is not None:
+                    frames += 1
+                    if logger is not None:
+                        m.timestamp = t
+                        m.channel = "agv0"
+                        logger.on_message_received(m)
                 drive.advance(dt)
                 steps += 1
                 t = steps * dt
@@ -198,4 +207,6 @@ def run_scenario(scn: Scenario, image: bytes | None = None, record_frames: bool 
     finally:
         for b in buses:
             b.shutdown()
+        if logger is not None:
+            logger.stop()
     return RunResult(results, np.array(traj), np.array(est), charges, frames)

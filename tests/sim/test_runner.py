@@ -81,3 +81,31 @@ def test_time_limit_ends_a_run_that_cannot_finish():
     (o,) = r.orders
     assert not o.reached and o.outcome in ("timeout", "stalled")
     assert o.collisions == 0
+
+
+def test_capture_is_a_candump_log_that_cantools_decodes(tmp_path):
+    """--log: every frame of the run, in candump format; python-can reads it back, the DBC
+    decodes every frame, and every MOTOR_CMD carries a valid CRC."""
+    from pathlib import Path
+
+    import can
+    import cantools
+
+    from shared import protocol as P
+
+    path = tmp_path / "run.log"
+    r = run_scenario(scenario(CASES["column on the straight line"]), image=LAB_IMAGE,
+                     log_path=str(path))
+    msgs = list(can.LogReader(str(path)))
+    assert len(msgs) == r.frames > 0
+    db = cantools.database.load_file(str(Path(__file__).parents[2] / "shared" / "bengala.dbc"))
+    ids = {m.arbitration_id for m in msgs}
+    assert ids == {P.SYNC_ID, P.DRIVE_STATUS_ID, P.IR_RANGES_ID, P.MOTOR_CMD_ID,
+                   P.PLANNER_STATUS_ID}
+    for m in msgs:
+        db.decode_message(m.arbitration_id, m.data)
+        if m.arbitration_id == P.MOTOR_CMD_ID:
+            assert P.motor_cmd_ok(m.data)
+    # simulated time stamps: one SYNC per 20 ms period
+    syncs = [m.timestamp for m in msgs if m.arbitration_id == P.SYNC_ID]
+    assert syncs[1] - syncs[0] == pytest.approx(0.02)
