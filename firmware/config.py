@@ -34,5 +34,6 @@ class Config:
         self.clear_mm = 220             # [mm]
         self.back_speed_mm_s = 100      # [mm/s]
         self.back_max_mm = 250          # [mm] per episode
+        self.gap_mm = 560               # openings narrower than this (2 R + 6 cm) are closed
         self.period_ms = 20
         self.steer_gain_q8 = 256        # steering angle per heading error, Q8 (1.0)

@@ -131,6 +131,9 @@ class Planner:
         st.sense(x, y, th)
         if self.state == P.STATE_DRIVING:
             self.field.set_scale(x, y)
+            if st.narrow:
+                # too narrow to pass: close the gap in the field, a charge in its middle
+                self.charges_added += self.field.add_charge(st.mx_um, st.my_um, x, y)
             if st.hit:
                 px = st.px_um
                 py = st.py_um

@@ -29,6 +29,12 @@ class Stick:
         self.hit = 0                                   # 1 when (px, py) is valid and within reach
         self.front_bam = cfg.front_bam                 # half-width of the protective cone
         self.front_mm = -1                             # nearest reading inside it [mm], -1 none
+        self.gap_mm = cfg.gap_mm                       # narrower openings do not let it through
+        self.gx_um = [0] * self.n                      # each reading's obstacle point [um]
+        self.gy_um = [0] * self.n
+        self.narrow = 0                                # 1: the way ahead is a too-narrow gap
+        self.mx_um = 0                                 # the middle of that gap [um]
+        self.my_um = 0
 
     def on_frame(self, data):
         """IR_RANGES payload: one u8 per sensor in 4 mm units, 0xFF = no echo."""
@@ -36,6 +42,36 @@ class Stick:
             r = data[i]
             self.range_mm[i] = -1 if r == IR_NO_ECHO else r * IR_MM_PER_UNIT
         self.fresh = 1
+
+    def _gap(self, x_um, y_um, heading_bam):
+        """A cane sweep: a reading left and one right of the heading, both within reach, whose
+        obstacle points are closer together than gap_mm, mean the opening ahead is too narrow
+        for the body. Sets narrow and the gap's middle (mx, my)."""
+        self.narrow = 0
+        n = self.n
+        for i in range(n):
+            r = self.range_mm[i]
+            if r >= 0 and r <= self.reach_mm:
+                d = self.radius_mm + r
+                a = heading_bam + self.alpha[i]
+                self.gx_um[i] = x_um + ((d * cos_q14(a)) >> 14) * 1000
+                self.gy_um[i] = y_um + ((d * sin_q14(a)) >> 14) * 1000
+        g = self.gap_mm
+        for i in range(n):
+            ri = self.range_mm[i]
+            if ri < 0 or ri > self.reach_mm or self.alpha[i] >= 0:
+                continue
+            for j in range(n):
+                rj = self.range_mm[j]
+                if rj < 0 or rj > self.reach_mm or self.alpha[j] <= 0:
+                    continue
+                dx = (self.gx_um[i] - self.gx_um[j]) // 1000          # [mm]
+                dy = (self.gy_um[i] - self.gy_um[j]) // 1000
+                if dx < g and dx > -g and dy < g and dy > -g and dx * dx + dy * dy < g * g:
+                    self.narrow = 1
+                    self.mx_um = (self.gx_um[i] + self.gx_um[j]) >> 1
+                    self.my_um = (self.gy_um[i] + self.gy_um[j]) >> 1
+                    return
 
     def sense(self, x_um, y_um, heading_bam):
         """Nearest reading, and its obstacle point when within reach."""
@@ -53,6 +89,7 @@ class Stick:
                 front = r
         self.front_mm = front
         self.nearest_mm = best
+        self._gap(x_um, y_um, heading_bam)
         self.hit = 0
         if best >= 0 and best <= self.reach_mm:
             d = self.radius_mm + best                  # centre to obstacle point [mm]
