@@ -43,19 +43,12 @@ class Stick:
             self.range_mm[i] = -1 if r == IR_NO_ECHO else r * IR_MM_PER_UNIT
         self.fresh = 1
 
-    def _gap(self, x_um, y_um, heading_bam):
+    def _gap(self):
         """A cane sweep: a reading left and one right of the heading, both within reach, whose
         obstacle points are closer together than gap_mm, mean the opening ahead is too narrow
         for the body. Sets narrow and the gap's middle (mx, my)."""
         self.narrow = 0
         n = self.n
-        for i in range(n):
-            r = self.range_mm[i]
-            if r >= 0 and r <= self.reach_mm:
-                d = self.radius_mm + r
-                a = heading_bam + self.alpha[i]
-                self.gx_um[i] = x_um + ((d * cos_q14(a)) >> 14) * 1000
-                self.gy_um[i] = y_um + ((d * sin_q14(a)) >> 14) * 1000
         g = self.gap_mm
         for i in range(n):
             ri = self.range_mm[i]
@@ -74,27 +67,32 @@ class Stick:
                     return
 
     def sense(self, x_um, y_um, heading_bam):
-        """Nearest reading, and its obstacle point when within reach."""
+        """The readings' obstacle points, the nearest one, the front cone, the gap test."""
         best = -1
         bi = 0
         front = -1
         fb = self.front_bam
         for i in range(self.n):
             r = self.range_mm[i]
-            if r >= 0 and (best < 0 or r < best):
+            if r < 0:
+                continue
+            if best < 0 or r < best:
                 best = r
                 bi = i
             a = self.alpha[i]
-            if r >= 0 and a <= fb and a >= -fb and (front < 0 or r < front):
+            if a <= fb and a >= -fb and (front < 0 or r < front):
                 front = r
+            if r <= self.reach_mm:
+                d = self.radius_mm + r                 # centre to obstacle point [mm]
+                a += heading_bam
+                self.gx_um[i] = x_um + ((d * cos_q14(a)) >> 14) * 1000
+                self.gy_um[i] = y_um + ((d * sin_q14(a)) >> 14) * 1000
         self.front_mm = front
         self.nearest_mm = best
-        self._gap(x_um, y_um, heading_bam)
+        self._gap()
         self.hit = 0
         if best >= 0 and best <= self.reach_mm:
-            d = self.radius_mm + best                  # centre to obstacle point [mm]
-            a = heading_bam + self.alpha[bi]
-            self.px_um = x_um + ((d * cos_q14(a)) >> 14) * 1000
-            self.py_um = y_um + ((d * sin_q14(a)) >> 14) * 1000
+            self.px_um = self.gx_um[bi]
+            self.py_um = self.gy_um[bi]
             self.hit = 1
         self.fresh = 0
