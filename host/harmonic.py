@@ -19,6 +19,8 @@ evaluates its gradient per step (firmware/field.py), this module is the float64 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 SIDES = ("E", "W", "N", "S")
@@ -100,6 +102,10 @@ def f0(side: str, L: float, W: float, a: float, b: float, xs: np.ndarray, ys: np
     """
     xs = np.asarray(xs, float)
     ys = np.asarray(ys, float)
+    # the series must resolve the door: a door much narrower than its wall needs more terms
+    # than the default (Gibbs ringing next to a 12 cm door in a 28 m wall goes negative)
+    wall = W if side in ("E", "W") else L
+    terms = min(20000, max(terms, int(math.ceil(40.0 * wall / max(b - a, 1e-3)))))
     if side == "E":
         return _series_east(xs, ys, L, W, a, b, terms)
     if side == "W":
