@@ -102,10 +102,6 @@ def f0(side: str, L: float, W: float, a: float, b: float, xs: np.ndarray, ys: np
     """
     xs = np.asarray(xs, float)
     ys = np.asarray(ys, float)
-    # the series must resolve the door: a door much narrower than its wall needs more terms
-    # than the default (Gibbs ringing next to a 12 cm door in a 28 m wall goes negative)
-    wall = W if side in ("E", "W") else L
-    terms = min(20000, max(terms, int(math.ceil(40.0 * wall / max(b - a, 1e-3)))))
     if side == "E":
         return _series_east(xs, ys, L, W, a, b, terms)
     if side == "W":
@@ -120,13 +116,20 @@ def f0(side: str, L: float, W: float, a: float, b: float, xs: np.ndarray, ys: np
     raise ValueError(f"unknown side {side!r}")
 
 
+def terms_for(side: str, L: float, W: float, a: float, b: float, terms: int) -> int:
+    """At least ``terms``, and enough to resolve the door: 40 per door width along its wall
+    (Gibbs ringing next to a 12 cm door in a 28 m wall goes negative with 500)."""
+    wall = W if side in ("E", "W") else L
+    return min(20000, max(terms, int(math.ceil(40.0 * wall / max(b - a, 1e-3)))))
+
+
 def node_values(side: str, L: float, W: float, a: float, b: float, nx: int, ny: int,
                 terms: int = 500) -> np.ndarray:
     """v on the (ny, nx) grid of nodes including the boundary, boundary nodes set exactly:
     1 on the door segment, 0 on the walls (the series oscillates there: Gibbs)."""
     xs = np.linspace(0.0, L, nx)
     ys = np.linspace(0.0, W, ny)
-    v = f0(side, L, W, a, b, xs, ys, terms)[0]
+    v = f0(side, L, W, a, b, xs, ys, terms_for(side, L, W, a, b, terms))[0]
     v[0, :] = v[-1, :] = 0.0
     v[:, 0] = v[:, -1] = 0.0
     along = ys if side in ("E", "W") else xs
