@@ -89,14 +89,16 @@ def reference_descent(built: BuiltTable, charges, x: float, y: float) -> tuple[f
         r2 = dx * dx + dy * dy
         gx += b * float((s * dx / r2).sum())
         gy += b * float((s * dy / r2).sum())
-    # the firmware never points out of the configuration space within a cell of an edge
-    along = y if g.side in ("E", "W") else x
-    door = g.a <= along <= g.b
-    if (x < hx and gx < 0 and not (g.side == "W" and door)) or \
-            (x > L - hx and gx > 0 and not (g.side == "E" and door)):
+    # the firmware never points out of the configuration space within a cell of an edge;
+    # decided, like the firmware, in whole micrometres with the door's ends in whole mm
+    along = w if g.side in ("E", "W") else u
+    door = round(g.a * 1000) * 1000 <= along <= round(g.b * 1000) * 1000
+    ux, uy = (g.nx - 1) * g.hx_um, (g.ny - 1) * g.hy_um
+    if (u < g.hx_um and gx < 0 and not (g.side == "W" and door)) or \
+            (u > ux - g.hx_um and gx > 0 and not (g.side == "E" and door)):
         gx = 0.0
-    if (y < hy and gy < 0 and not (g.side == "S" and door)) or \
-            (y > W - hy and gy > 0 and not (g.side == "N" and door)):
+    if (w < g.hy_um and gy < 0 and not (g.side == "S" and door)) or \
+            (w > uy - g.hy_um and gy > 0 and not (g.side == "N" and door)):
         gy = 0.0
     return gx, gy
 
