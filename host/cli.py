@@ -6,6 +6,7 @@ Subcommands::
     bengala tables show IMAGE                                         check and describe an image
     bengala sim SCENARIO [--json FILE] [--plot FILE] [--log FILE]     run a scenario
     bengala plot field FLOORPLAN [--room ID] [--door ID] -o DIR       figures of F0 (Figs. 5, 6)
+    bengala route FLOORPLAN --from ROOM:X,Y --to ROOM:X,Y [--plot F]  the door sequence
 
 Exit status: 0 success; 1 a simulation in which some order was not reached; 2 a user error
 (a bad file, option or id), reported as one line ``bengala: <message>`` on stderr, never as a
@@ -411,6 +412,58 @@ def _quoted_list(ids: Iterable[str]) -> str:
     return ", ".join(f'"{i}"' for i in ids) or "none"
 
 
+def _place(text: str, option: str):
+    """ROOM:X,Y -> host.route.Place."""
+    from host.route import Place
+
+    room, sep, rest = text.partition(":")
+    xy = rest.split(",")
+    try:
+        if not sep or not room or len(xy) != 2:
+            raise ValueError
+        x, y = float(xy[0]), float(xy[1])
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise ValueError
+    except ValueError:
+        raise UsageError(f"{option}: expected ROOM:X,Y in metres, e.g. lab:1.0,3.0 "
+                         f"(got {text!r})") from None
+    return Place(room, x, y)
+
+
+def _cmd_route(a: argparse.Namespace) -> int:
+    """The best door sequence between two points; exit 0 found, 1 no way."""
+    from host.floorplan import load_floorplan
+    from host.route import plan_route
+
+    start, goal = _place(a.start, "--from"), _place(a.goal, "--to")
+    plot_path = Path(a.plot) if a.plot else None
+    if plot_path:
+        _check_writable(plot_path, "--plot")
+    fp = load_floorplan(a.floorplan)
+    blocked = frozenset(a.block or ())
+    for d in blocked:
+        try:
+            fp.door(d)
+        except KeyError:
+            raise UsageError(f'{fp.source}: --block: unknown door "{d}"') from None
+    route = plan_route(fp, start, goal, blocked)
+    if route is None:
+        print(f"no way from {start.room} ({start.x}, {start.y}) to {goal.room} "
+              f"({goal.x}, {goal.y})" + (f" without {', '.join(sorted(blocked))}" if blocked
+                                         else ""))
+    else:
+        print(f"route from {start.room} to {goal.room}: "
+              + (" -> ".join(f"{r} [{d}]" for r, d in zip(route.rooms, route.doors))
+                 + f" -> {route.rooms[-1]}" if route.doors else "within the room")
+              + f"; cost {route.cost:.2f} (m x room weight)")
+    if plot_path:
+        from host.plots import plot_route
+
+        _write_atomic(plot_path, lambda tmp: plot_route(fp, start, goal, route, tmp), "--plot")
+        print(f"wrote {plot_path}")
+    return 0 if route is not None else 1
+
+
 def _cmd_plot_field(a: argparse.Namespace) -> int:
     """Figures of F0 for one or every (room, door): the surface (Fig. 5), the equipotentials
     with the grid (Fig. 6)."""
@@ -547,6 +600,22 @@ def build_parser() -> argparse.ArgumentParser:
                        help="folder for the PNG files (created if missing)")
     _add_build_options(field)
     field.set_defaults(func=_cmd_plot_field)
+
+    route = sub.add_parser("route", help="the best door sequence between two points",
+                           description="Search the connectivity graph (a node per door, edges "
+                                       "between doors of a common room weighted by distance "
+                                       "x room weight) with the code the AGV runs on board. "
+                                       "Exit status 0 when a way exists, 1 when none.")
+    route.add_argument("floorplan", metavar="FLOORPLAN", help="floorplan TOML file")
+    route.add_argument("--from", dest="start", metavar="ROOM:X,Y", required=True,
+                       help="start, e.g. lab:1.0,3.0")
+    route.add_argument("--to", dest="goal", metavar="ROOM:X,Y", required=True,
+                       help="goal, e.g. office3:2.0,1.5")
+    route.add_argument("--block", metavar="DOOR", action="append",
+                       help="a door to treat as blocked (repeatable)")
+    route.add_argument("--plot", metavar="FILE", help="draw the floorplan, the door graph and "
+                                                     "the route, e.g. route.png")
+    route.set_defaults(func=_cmd_route)
     return top
 
 

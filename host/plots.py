@@ -142,3 +142,48 @@ def plot_run(scn, result, world, path: str, title: str = "") -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_route(fp, start, goal, route, path: str) -> None:
+    """The floorplan with the connectivity graph (doors as nodes, an edge per common room) and
+    the chosen route from S to G (the paper's Figs. 3-4)."""
+    from host.route import door_graph
+
+    xs = [r.x for r in fp.rooms] + [r.x + r.length for r in fp.rooms]
+    ys = [r.y for r in fp.rooms] + [r.y + r.width for r in fp.rooms]
+    w, h = max(xs) - min(xs), max(ys) - min(ys)
+    s = 12 / max(w, h)
+    fig, ax = plt.subplots(figsize=(max(5, w * s + 1.5), max(4, h * s + 1.2)))
+    for r in fp.rooms:
+        ax.add_patch(plt.Rectangle((r.x, r.y), r.length, r.width, fill=True, fc="0.96",
+                                   ec="k", lw=1.5))
+        ax.text(r.x + r.length / 2, r.y + r.width / 2, r.id, ha="center", va="center",
+                fontsize=8, color="0.45")
+    adj = door_graph(fp)
+    for u, es in enumerate(adj):
+        for v, _ in es:
+            if u < v:
+                a, b = fp.doors[u], fp.doors[v]
+                ax.plot([a.x, b.x], [a.y, b.y], "-", color="tab:blue", lw=0.6, alpha=0.5)
+    for d in fp.doors:
+        ax.plot(d.x, d.y, "s", color="tab:green", ms=5)
+        ax.annotate(d.id, (d.x, d.y), fontsize=7, xytext=(3, 3), textcoords="offset points")
+    ax.plot(start.x, start.y, "o", color="k", ms=6)
+    ax.annotate("S", (start.x, start.y), xytext=(4, -10), textcoords="offset points")
+    ax.plot(goal.x, goal.y, "*", color="tab:red", ms=10)
+    ax.annotate("G", (goal.x, goal.y), xytext=(4, -10), textcoords="offset points")
+    if route is not None:
+        pts = [(start.x, start.y)] + [(fp.door(d).x, fp.door(d).y) for d in route.doors] \
+            + [(goal.x, goal.y)]
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], "-", color="tab:red", lw=2.2,
+                label=f"route, cost {route.cost:.1f}")
+        ax.legend(loc="upper left", fontsize=8)
+    ax.set_title(f"{fp.name}: door graph and route" if route is not None
+                 else f"{fp.name}: no route", fontsize=10)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.margins(0.03)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,89 @@
+"""`bengala route`: the door sequence between two points, its exit codes and its figure."""
+
+from host.cli import main
+
+LOOP = """
+name = "loop"
+[[rooms]]
+id = "a"
+x = 0.0
+y = 0.0
+length = 4.0
+width = 4.0
+[[rooms]]
+id = "b"
+x = 4.0
+y = 0.0
+length = 4.0
+width = 4.0
+[[rooms]]
+id = "c"
+x = 8.0
+y = 0.0
+length = 4.0
+width = 4.0
+[[rooms]]
+id = "h"
+x = 0.0
+y = 4.0
+length = 12.0
+width = 2.0
+[[doors]]
+id = "ab"
+rooms = ["a", "b"]
+x = 4.0
+y = 2.0
+width = 1.0
+[[doors]]
+id = "bc"
+rooms = ["b", "c"]
+x = 8.0
+y = 2.0
+width = 1.0
+[[doors]]
+id = "ah"
+rooms = ["a", "h"]
+x = 1.0
+y = 4.0
+width = 1.0
+[[doors]]
+id = "ch"
+rooms = ["c", "h"]
+x = 11.0
+y = 4.0
+width = 1.0
+"""
+
+
+def test_route_prints_the_doors_and_draws_them(tmp_path, capsys):
+    fp = tmp_path / "loop.toml"
+    fp.write_text(LOOP)
+    png = tmp_path / "route.png"
+    assert main(["route", str(fp), "--from", "a:2,2", "--to", "c:10,2", "--plot",
+                 str(png)]) == 0
+    out = capsys.readouterr().out
+    assert "a [ab] -> b [bc] -> c" in out and "cost 8.00" in out
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_blocked_door_takes_the_long_way_and_no_way_exits_1(tmp_path, capsys):
+    fp = tmp_path / "loop.toml"
+    fp.write_text(LOOP)
+    assert main(["route", str(fp), "--from", "a:2,2", "--to", "c:10,2", "--block", "bc"]) == 0
+    assert "a [ah] -> h [ch] -> c" in capsys.readouterr().out
+    assert main(["route", str(fp), "--from", "a:2,2", "--to", "c:10,2", "--block", "bc",
+                 "--block", "ch"]) == 1
+    assert "no way" in capsys.readouterr().out
+
+
+def test_bad_points_and_doors_are_user_errors(tmp_path, capsys):
+    fp = tmp_path / "loop.toml"
+    fp.write_text(LOOP)
+    for args, words in ((["--from", "a:2", "--to", "c:10,2"], "ROOM:X,Y"),
+                        (["--from", "x:2,2", "--to", "c:10,2"], 'unknown room "x"'),
+                        (["--from", "a:0.1,2", "--to", "c:10,2"], "inside the walls"),
+                        (["--from", "a:2,2", "--to", "c:10,2", "--block", "zz"],
+                         'unknown door "zz"')):
+        assert main(["route", str(fp)] + args) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("bengala: ") and words in err and err.count("\n") == 1
