@@ -87,3 +87,14 @@ def test_bad_points_and_doors_are_user_errors(tmp_path, capsys):
         assert main(["route", str(fp)] + args) == 2
         err = capsys.readouterr().err
         assert err.startswith("bengala: ") and words in err and err.count("\n") == 1
+
+
+def test_the_office_example_routes_round_a_blocked_door(capsys):
+    """examples/office.toml: lab to office3 goes by the main corridor; with office3's door on
+    it (d9) blocked, round by the lounge and the side corridor."""
+    assert main(["route", "examples/office.toml", "--from", "lab:1.0,3.0",
+                 "--to", "office3:6.0,9.5"]) == 0
+    assert "lab [d1] -> corridor_a [d9] -> office3" in capsys.readouterr().out
+    assert main(["route", "examples/office.toml", "--from", "lab:1.0,3.0",
+                 "--to", "office3:6.0,9.5", "--block", "d9"]) == 0
+    assert "corridor_b [d10] -> office3" in capsys.readouterr().out
