@@ -17,7 +17,6 @@ class Config:
         self.max_steer_cdeg = 8000      # steering limit [0.01 deg]
         self.sensors = 7                # IR sensors, evenly over the fan
         self.fan_bam = 16384            # total fan width [1/65536 turn] (90 deg)
-        self.range_max_mm = 800         # readings beyond are "no echo" [mm]
         self.reach_mm = 400             # readings up to this range are obstacle points [mm]
         self.slow_mm = 600              # full speed only when every reading is beyond [mm]
         self.wall_tol_mm = 60           # obstacle points this close to a known wall are the wall

@@ -13,9 +13,8 @@ class CanHal:
     def __init__(self, bus: "can.BusABC", planner) -> None:
         self.bus = bus
         self.planner = planner
-        self.sent: list[can.Message] = []     # a log of what the planner sent, for tests
 
-    def service(self, record: bool = False) -> bool:
+    def service(self) -> bool:
         """Deliver every pending frame; when the period's frames are in, step and send.
 
         :return: True when the planner stepped
@@ -33,6 +32,4 @@ class CanHal:
             m = can.Message(arbitration_id=p.tx_id[k], data=bytes(p.tx_buf[k]),
                             is_extended_id=False)
             self.bus.send(m)
-            if record:
-                self.sent.append(m)
         return True

@@ -14,7 +14,6 @@ class Stick:
         self.n = cfg.sensors
         self.radius_mm = cfg.radius_mm
         self.reach_mm = cfg.reach_mm
-        self.range_max_mm = cfg.range_max_mm
         self.alpha = [0] * self.n                      # mounting angles [BAM]
         for i in range(self.n):
             if self.n == 1:

@@ -32,7 +32,6 @@ def firmware_config(agv: Agv) -> Config:
     c.max_steer_cdeg = round(agv.max_steer_deg * 100)
     c.sensors = agv.sensors
     c.fan_bam = round(agv.fan_deg / 360 * 65536)
-    c.range_max_mm = round(agv.range_max * 1000)
     c.reach_mm = round(agv.stick_reach * 1000)
     c.guard_mm = c.radius_mm + 50
     c.period_ms = round(agv.period_s * 1000)

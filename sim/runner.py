@@ -92,8 +92,8 @@ def _door_distance(fp, door_id: str, room_id: str, x: float, y: float) -> tuple[
     return abs(y - line), ds.lo <= x <= ds.hi
 
 
-def run_scenario(scn: Scenario, image: bytes | None = None, record_frames: bool = False,
-                 progress=None, tune=None, log_path: str | None = None) -> RunResult:
+def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=None,
+                 log_path: str | None = None) -> RunResult:
     """Drive the scenario's orders one after another; returns per-order results and traces.
 
     :param image: prebuilt table image for the scenario's floorplan (built here if None)
@@ -155,7 +155,7 @@ def run_scenario(scn: Scenario, image: bytes | None = None, record_frames: bool 
                                          is_extended_id=False))
                 drive.service()
                 ir.service()
-                hal.service(record=record_frames)
+                hal.service()
                 drive.service()
                 while (m := tap.recv(timeout=0)) is not None:
                     frames += 1
