@@ -14,6 +14,7 @@ import can
 import numpy as np
 
 from firmware.config import Config
+from firmware.stick import Stick
 from host.floorplan import Agv
 from shared import protocol as P
 from sim.vehicle import Actuators, Body
@@ -94,10 +95,9 @@ class IrNode:
         self.world = world
         self.agv = agv
         n = agv.sensors
-        # the same mounting angles as the firmware's (BAM-rounded) so both agree exactly
-        fan_bam = round(agv.fan_deg / 360 * 65536)
-        bam = [0] if n == 1 else [-(fan_bam >> 1) + (fan_bam * i) // (n - 1) for i in range(n)]
-        self.alpha = np.array([b * 2 * math.pi / 65536 for b in bam]) if n else np.zeros(0)
+        # the firmware's own (BAM-rounded) mounting angles, so both agree exactly
+        bam = Stick(firmware_config(agv)).alpha
+        self.alpha = np.array([b * 2 * math.pi / 65536 for b in bam])
         self.noise = noise_m
         self.rng = rng
         self.counter = 0

@@ -1,63 +1,14 @@
 """`bengala route`: the door sequence between two points, its exit codes and its figure."""
 
+from pathlib import Path
+
 from host.cli import main
 
-LOOP = """
-name = "loop"
-[[rooms]]
-id = "a"
-x = 0.0
-y = 0.0
-length = 4.0
-width = 4.0
-[[rooms]]
-id = "b"
-x = 4.0
-y = 0.0
-length = 4.0
-width = 4.0
-[[rooms]]
-id = "c"
-x = 8.0
-y = 0.0
-length = 4.0
-width = 4.0
-[[rooms]]
-id = "h"
-x = 0.0
-y = 4.0
-length = 12.0
-width = 2.0
-[[doors]]
-id = "ab"
-rooms = ["a", "b"]
-x = 4.0
-y = 2.0
-width = 1.0
-[[doors]]
-id = "bc"
-rooms = ["b", "c"]
-x = 8.0
-y = 2.0
-width = 1.0
-[[doors]]
-id = "ah"
-rooms = ["a", "h"]
-x = 1.0
-y = 4.0
-width = 1.0
-[[doors]]
-id = "ch"
-rooms = ["c", "h"]
-x = 11.0
-y = 4.0
-width = 1.0
-"""
+LOOP = Path(__file__).with_name("loop.toml")
 
 
 def test_route_prints_the_doors_and_draws_them(tmp_path, capsys):
-    fp = tmp_path / "loop.toml"
-    fp.write_text(LOOP)
+    fp = LOOP
     png = tmp_path / "route.png"
     assert main(["route", str(fp), "--from", "a:2,2", "--to", "c:10,2", "--plot",
                  str(png)]) == 0
@@ -67,8 +18,7 @@ def test_route_prints_the_doors_and_draws_them(tmp_path, capsys):
 
 
 def test_a_blocked_door_takes_the_long_way_and_no_way_exits_1(tmp_path, capsys):
-    fp = tmp_path / "loop.toml"
-    fp.write_text(LOOP)
+    fp = LOOP
     assert main(["route", str(fp), "--from", "a:2,2", "--to", "c:10,2", "--block", "bc"]) == 0
     assert "a [ah] -> h [ch] -> c" in capsys.readouterr().out
     assert main(["route", str(fp), "--from", "a:2,2", "--to", "c:10,2", "--block", "bc",
@@ -77,8 +27,7 @@ def test_a_blocked_door_takes_the_long_way_and_no_way_exits_1(tmp_path, capsys):
 
 
 def test_bad_points_and_doors_are_user_errors(tmp_path, capsys):
-    fp = tmp_path / "loop.toml"
-    fp.write_text(LOOP)
+    fp = LOOP
     for args, words in ((["--from", "a:2", "--to", "c:10,2"], "ROOM:X,Y"),
                         (["--from", "x:2,2", "--to", "c:10,2"], 'unknown room "x"'),
                         (["--from", "a:0.1,2", "--to", "c:10,2"], "inside the walls"),

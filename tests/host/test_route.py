@@ -1,27 +1,14 @@
 """The global route over the connectivity graph (host/route.py, shared/doorgraph.py)."""
 
+from pathlib import Path
+
 import pytest
 
 from host.errors import InputError
-from host.floorplan import parse_floorplan
+from host.floorplan import load_floorplan, parse_floorplan
 from host.route import Place, door_graph, plan_route
 
-# three rooms in a row with a loop: a -[ab]- b -[bc]- c, and a long hall h above all three
-# joined to a and to c: two ways from a to c
-FP = parse_floorplan({
-    "name": "loop",
-    "rooms": [
-        {"id": "a", "x": 0.0, "y": 0.0, "length": 4.0, "width": 4.0},
-        {"id": "b", "x": 4.0, "y": 0.0, "length": 4.0, "width": 4.0},
-        {"id": "c", "x": 8.0, "y": 0.0, "length": 4.0, "width": 4.0},
-        {"id": "h", "x": 0.0, "y": 4.0, "length": 12.0, "width": 2.0, "weight": 1.0},
-    ],
-    "doors": [
-        {"id": "ab", "rooms": ["a", "b"], "x": 4.0, "y": 2.0, "width": 1.0},
-        {"id": "bc", "rooms": ["b", "c"], "x": 8.0, "y": 2.0, "width": 1.0},
-        {"id": "ah", "rooms": ["a", "h"], "x": 1.0, "y": 4.0, "width": 1.0},
-        {"id": "ch", "rooms": ["c", "h"], "x": 11.0, "y": 4.0, "width": 1.0},
-    ]}, "loop.toml")
+FP = load_floorplan(Path(__file__).with_name("loop.toml"))   # a-b-c in a row, hall h above
 
 
 def test_edges_join_doors_of_a_common_room_weighted_by_distance():
