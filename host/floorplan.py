@@ -11,6 +11,11 @@ Coordinates are in metres in the building frame: ``x`` to the east, ``y`` to the
 its extent along ``y``. Walls are named by compass direction: ``E`` is ``x = room.x2``, ``W`` is
 ``x = room.x``, ``N`` is ``y = room.y2`` and ``S`` is ``y = room.y``.
 
+A scenario gives the AGV's start and point orders in a room's own frame: metres from the room's
+south-west corner (:meth:`Floorplan.to_building` converts). The rooms the AGV can reach from a
+room are :meth:`Floorplan.component`; rooms no door reaches are listed in
+:attr:`Floorplan.warnings`, which do not stop the file from loading.
+
 The module also holds the small TOML-checking toolkit (:func:`read_toml`, :class:`TableReader`)
 that ``sim.scenario`` uses too, so both files report errors in the same words.
 """
@@ -454,7 +459,11 @@ class DoorSide:
 
 @dataclass(frozen=True)
 class Floorplan:
-    """A validated floorplan: the AGV, the rooms and the doors, in file order."""
+    """A validated floorplan: the AGV, the rooms and the doors, in file order.
+
+    :attr:`warnings` lists what loads but deserves a look (rooms no door reaches);
+    :meth:`component` says which rooms the AGV can reach from a room.
+    """
 
     name: str
     agv: Agv
@@ -520,6 +529,79 @@ class Floorplan:
             if r.contains(x, y):
                 return r
         return None
+
+    def to_building(self, room_id: str, x: float, y: float) -> tuple[float, float]:
+        """The building-frame point of ``(x, y)`` [m] measured from the south-west corner of
+        room ``room_id`` (the frame of a scenario's start and point orders).
+
+        :raises KeyError: if the room is unknown
+        """
+        r = self._room_index[room_id]
+        return r.x + x, r.y + y
+
+    @cached_property
+    def components(self) -> tuple[frozenset[str], ...]:
+        """The connected parts of the room graph (rooms as nodes, two-room doors as edges), in
+        the file order of their first room. Doors leading outside join nothing."""
+        parent = {r.id: r.id for r in self.rooms}
+
+        def find(a: str) -> str:
+            while parent[a] != a:
+                parent[a] = parent[parent[a]]
+                a = parent[a]
+            return a
+
+        for d in self.doors:
+            if len(d.rooms) == 2:
+                ra, rb = find(d.rooms[0]), find(d.rooms[1])
+                if ra != rb:
+                    parent[rb] = ra
+        groups: dict[str, list[str]] = {}
+        for r in self.rooms:
+            groups.setdefault(find(r.id), []).append(r.id)
+        return tuple(frozenset(g) for g in groups.values())
+
+    def component(self, room_id: str) -> frozenset[str]:
+        """The rooms the AGV can reach from room ``room_id`` through doors (itself included).
+
+        :raises KeyError: if the room is unknown
+        """
+        self._room_index[room_id]
+        return next(c for c in self.components if room_id in c)
+
+    @cached_property
+    def warnings(self) -> tuple[str, ...]:
+        """Problems that do not stop the floorplan from loading, as ``file: key: reason`` lines.
+
+        One per group of rooms that no door joins to the rest of the building (keyed by the
+        group's first room, ``rooms[3]``): no route can reach them, and a scenario that needs
+        them is refused. "The rest" is the largest group; if several tie for largest, every
+        group is reported. A floorplan of one room has no warnings.
+        """
+        if len(self.rooms) < 2:
+            return ()
+        comps = self.components
+        sizes = sorted((len(c) for c in comps), reverse=True)
+        unique_main = len(sizes) == 1 or sizes[0] > sizes[1]
+        index = {r.id: i for i, r in enumerate(self.rooms)}
+        out = []
+        for c in comps:
+            if unique_main and len(c) == sizes[0]:
+                continue
+            ids = sorted(c, key=index.__getitem__)
+            if len(ids) == 1:
+                what = f'room "{ids[0]}" is not connected to the other rooms by any door'
+                tail = "no route can reach it"
+            else:
+                names = ", ".join(f'"{i}"' for i in ids[:-1]) + f' and "{ids[-1]}"'
+                what = (
+                    f"rooms {names} are joined to each other but not to the other rooms by any "
+                    "door"
+                )
+                tail = "no route can reach them from there"
+            key = f"rooms[{index[ids[0]]}]"
+            out.append(str(InputError(self.source, key, f"{what} ({tail})")))
+        return tuple(out)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -895,7 +977,8 @@ def parse_floorplan(data: dict[str, Any], source: str) -> Floorplan:
     :raises InputError: on the first problem found, naming the key and the reason: unknown or
         missing keys, wrong types, bad numbers, duplicate or unknown ids, rooms too small or
         overlapping, doors off their walls, too wide for or running past their wall, too narrow
-        for the AGV or overlapping another door, AGV values out of range
+        for the AGV or overlapping another door, AGV values out of range. Rooms that no door
+        joins to the others are not an error: they are listed in :attr:`Floorplan.warnings`.
     """
     source = str(source)
     top = TableReader(source, "", data, _TOP_KEYS)

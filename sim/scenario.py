@@ -7,9 +7,14 @@ frozen :class:`Scenario`; every problem raises :class:`host.errors.InputError` w
 key (``obstacles[1].polygon``) and the reason. :func:`scenario_to_toml` writes a scenario back in
 the same format.
 
-Orders: this version knows one kind, :class:`DoorOrder` ("leave the room you are in through this
-door"). Orders to a point (``room``, ``x``, ``y``) are recognised and refused with a clear
-message; :func:`_parse_order` is the one place that will grow when they are supported.
+Orders are of two kinds: :class:`DoorOrder` ("leave the room you are in through this door") and
+:class:`PointOrder` ("go to this point of this room"). They run one after another, each from
+where the last ended, and are checked as a trip through the floorplan's doors.
+
+Frames: the start and point orders name a room and give ``x``, ``y`` in metres from that room's
+south-west corner (room-local, as the paper's clients ask for "office3, 2.0, 1.5"); the
+dataclasses keep them so, and :meth:`Start.building` / :meth:`PointOrder.building` give the
+building-frame point. Obstacles are in the building frame.
 """
 
 from __future__ import annotations
@@ -37,6 +42,8 @@ __all__ = [
     "Circle",
     "DoorOrder",
     "Obstacle",
+    "Order",
+    "PointOrder",
     "Polygon",
     "Scenario",
     "SimSettings",
@@ -52,7 +59,8 @@ MIN_POLYGON_AREA = 1e-6
 
 @dataclass(frozen=True)
 class Start:
-    """Where the AGV starts: its centre ``(x, y)`` [m] in room ``room``, heading [deg].
+    """Where the AGV starts: its centre ``(x, y)`` [m] from the south-west corner of room
+    ``room`` (room-local), heading [deg].
 
     ``heading_deg`` 0 is +x (east), counter-clockwise positive; any finite value (taken modulo
     360 by the users of it).
@@ -63,12 +71,41 @@ class Start:
     y: float
     heading_deg: float
 
+    def building(self, fp: Floorplan) -> tuple[float, float]:
+        """The start in the building frame [m].
+
+        :raises KeyError: if ``room`` is not a room of ``fp``
+        """
+        return fp.to_building(self.room, self.x, self.y)
+
 
 @dataclass(frozen=True)
 class DoorOrder:
     """Leave the current room through this door."""
 
     door: str
+
+
+@dataclass(frozen=True)
+class PointOrder:
+    """Go to the point ``(x, y)`` [m] from the south-west corner of room ``room`` (room-local).
+
+    The AGV may have to cross other rooms to get there; afterwards it is in ``room``.
+    """
+
+    room: str
+    x: float
+    y: float
+
+    def building(self, fp: Floorplan) -> tuple[float, float]:
+        """The point in the building frame [m].
+
+        :raises KeyError: if ``room`` is not a room of ``fp``
+        """
+        return fp.to_building(self.room, self.x, self.y)
+
+
+Order = DoorOrder | PointOrder
 
 
 @dataclass(frozen=True)
@@ -114,7 +151,7 @@ class Scenario:
     floorplan_path: str
     floorplan: Floorplan
     start: Start
-    orders: tuple[DoorOrder, ...]
+    orders: tuple[DoorOrder | PointOrder, ...]
     obstacles: tuple[Circle | Polygon, ...]
     sim: SimSettings
 
@@ -276,46 +313,103 @@ def _load_floorplan(top: TableReader, base_dir: str | PathLike[str]) -> tuple[st
     return rel, load_floorplan(path)
 
 
-def _parse_start(top: TableReader, fp: Floorplan) -> Start:
-    t = top.table("start", _START_KEYS)
+def _ids(ids: list[str], limit: int | None = 8) -> str:
+    """Ids for a message: ``"a", "b", "c"``; at most ``limit`` of them (None: all)."""
+    shown = ids if limit is None else ids[:limit]
+    text = ", ".join(f'"{i}"' for i in shown)
+    return text + (f" and {len(ids) - len(shown)} more" if len(ids) > len(shown) else "")
+
+
+def _room_id(t: TableReader, fp: Floorplan) -> str:
+    """Key ``room`` of the table: a room of the floorplan."""
     room_id = t.string("room")
     if room_id not in {r.id for r in fp.rooms}:
-        known = ", ".join(f'"{r.id}"' for r in fp.rooms)
+        known = _ids([r.id for r in fp.rooms], None)
         raise t.error("room", f"unknown room {quote(room_id)} (rooms are: {known})")
-    x = _coord(t, "x")
-    y = _coord(t, "y")
-    heading = t.number("heading_deg")
+    return room_id
+
+
+def _local_text(what: str, room_id: str, x: float, y: float) -> str:
+    """``point (2.00, 1.50) from the south-west corner of room "office3"``."""
+    return f'{what} ({fmt_len(x)}, {fmt_len(y)}) from the south-west corner of room "{room_id}"'
+
+
+def _local_problem(fp: Floorplan, what: str, room_id: str, x: float, y: float) -> str | None:
+    """Why the AGV cannot stand at room-local ``(x, y)`` of the room, or None.
+
+    The point must be in the room's configuration space: at least ``agv.radius`` from each of
+    its walls. A point that is in the room when read in the building frame gets a hint, since
+    that is the likely mistake.
+    """
     room = fp.room(room_id)
-    if not room.contains(x, y):
-        raise t.error(
-            "",
-            f'start ({fmt_len(x)}, {fmt_len(y)}) is not inside room "{room.id}" '
-            f"(x = {fmt_len(room.x)}..{fmt_len(room.x2)} m, "
-            f"y = {fmt_len(room.y)}..{fmt_len(room.y2)} m)",
+    where = _local_text(what, room_id, x, y)
+    if not (0.0 <= x <= room.length and 0.0 <= y <= room.width):
+        hint = ""
+        if room.contains(x, y):
+            hint = (
+                f"; ({fmt_len(x)}, {fmt_len(y)}) in the building frame is in the room: that is "
+                f"({fmt_len(x - room.x)}, {fmt_len(y - room.y)}) from its corner"
+            )
+        return (
+            f"{where} is not inside the room, which spans x = 0..{fmt_len(room.length)}, "
+            f"y = 0..{fmt_len(room.width)} m from that corner (the corner is at "
+            f"({fmt_len(room.x)}, {fmt_len(room.y)}) in the building frame){hint}"
         )
-    gaps = {"W": x - room.x, "E": room.x2 - x, "S": y - room.y, "N": room.y2 - y}
+    gaps = {"W": x, "E": room.length - x, "S": y, "N": room.width - y}
     wall = min(gaps, key=lambda w: gaps[w])
     radius = fp.agv.radius
     if gaps[wall] < radius - 1e-9:
-        raise t.error(
-            "",
-            f"start is {fmt_len(gaps[wall])} m from a wall; the AGV needs {fmt_len(radius)} m "
-            f'(agv.radius; nearest: the {wall} wall of room "{room.id}")',
+        return (
+            f"{where} is {fmt_len(gaps[wall])} m from the {wall} wall of the room; the AGV needs "
+            f"{fmt_len(radius)} m (agv.radius)"
         )
+    return None
+
+
+def _parse_start(top: TableReader, fp: Floorplan) -> Start:
+    t = top.table("start", _START_KEYS)
+    room_id = _room_id(t, fp)
+    x = _coord(t, "x")
+    y = _coord(t, "y")
+    heading = t.number("heading_deg")
+    problem = _local_problem(fp, "start", room_id, x, y)
+    if problem:
+        raise t.error("", problem)
     return Start(room_id, x, y, heading)
 
 
-def _parse_order(t: TableReader) -> DoorOrder:
-    """One ``[[orders]]`` table. The only place to change when point orders arrive."""
+def _parse_order(t: TableReader) -> DoorOrder | PointOrder:
+    """One ``[[orders]]`` table: a door, or a point (room, x, y). Checked against the floorplan
+    later, by :func:`_parse_orders`."""
     point_keys = [k for k in _POINT_ORDER_KEYS if t.has(k)]
     if point_keys and t.has("door"):
         raise t.error("", 'an order is either door = "..." or a point (room, x, y), not both')
     if point_keys:
-        raise t.error("", 'orders to a point (room, x, y) are not supported yet: use door = "..."')
+        return PointOrder(t.string("room"), _coord(t, "x"), _coord(t, "y"))
     return DoorOrder(t.string("door"))
 
 
-def _parse_orders(top: TableReader, fp: Floorplan, start: Start) -> tuple[DoorOrder, ...]:
+def _where(i: int) -> str:
+    """Where the AGV is when order ``i`` begins, for messages."""
+    return "the start room" if i == 0 else f"where the AGV is after orders[{i - 1}]"
+
+
+def _unreachable(fp: Floorplan, target: str, current: str, i: int) -> str:
+    """Why room ``target`` cannot be reached from room ``current`` (another component)."""
+    head = f'room "{target}" cannot be reached from room "{current}", {_where(i)}'
+    if len(fp.component(target)) == 1:
+        return f'{head}: room "{target}" is not connected to the other rooms by any door'
+    if len(fp.component(current)) == 1:
+        return f'{head}: room "{current}" has no door to another room'
+    index = {r.id: k for k, r in enumerate(fp.rooms)}
+    mine = sorted(fp.component(current), key=index.__getitem__)
+    return f"{head}: no chain of doors joins them (from there the AGV can reach {_ids(mine)})"
+
+
+def _parse_orders(
+    top: TableReader, fp: Floorplan, start: Start
+) -> tuple[list[TableReader], tuple[DoorOrder | PointOrder, ...]]:
+    """The ``[[orders]]`` tables and the orders, checked as one trip from the start."""
     if not top.has("orders"):
         raise top.error("orders", "missing: a scenario needs at least one [[orders]] table")
     tables = top.tables("orders", _ORDER_KEYS)
@@ -323,35 +417,50 @@ def _parse_orders(top: TableReader, fp: Floorplan, start: Start) -> tuple[DoorOr
         raise top.error("orders", "no orders: a scenario needs at least one [[orders]] table")
     orders = tuple(_parse_order(t) for t in tables)
 
-    # Follow the AGV from room to room: each order must leave the room it is in at that point.
+    # Follow the AGV from room to room: a door order must leave the room it is in at that
+    # point; a point order must be in a room it can reach from there, and it ends there.
     doors = {d.id: d for d in fp.doors}
+    rooms = [r.id for r in fp.rooms]
     current: str | None = start.room
     left_by = -1  # the order that left the building, once current is None
     for i, (t, order) in enumerate(zip(tables, orders)):
-        if order.door not in doors:
+        if isinstance(order, DoorOrder) and order.door not in doors:
             known = ", ".join(f'"{d}"' for d in doors) or "none"
             raise t.error("door", f"unknown door {quote(order.door)} (doors are: {known})")
+        if isinstance(order, PointOrder) and order.room not in rooms:
+            raise t.error(
+                "room", f"unknown room {quote(order.room)} (rooms are: {_ids(rooms, None)})"
+            )
         if current is None:
+            left = orders[left_by]
+            assert isinstance(left, DoorOrder)
             raise t.error(
                 "",
                 f"no further order is possible: orders[{left_by}] "
-                f'(door "{orders[left_by].door}") leads outside the building',
+                f'(door "{left.door}") leads outside the building',
             )
+        if isinstance(order, PointOrder):
+            problem = _local_problem(fp, "point", order.room, order.x, order.y)
+            if problem:
+                raise t.error("", problem)
+            if order.room not in fp.component(current):
+                raise t.error("room", _unreachable(fp, order.room, current, i))
+            current = order.room
+            continue
         door = doors[order.door]
         if current not in door.rooms:
             mine = ", ".join(f'"{d.id}"' for d in fp.doors if current in d.rooms)
             mine = f"its doors: {mine}" if mine else "it has no doors"
-            where = "the start room" if i == 0 else f"where the AGV is after orders[{i - 1}]"
             raise t.error(
                 "door",
-                f'door "{order.door}" is not a door of room "{current}", {where} ({mine})',
+                f'door "{order.door}" is not a door of room "{current}", {_where(i)} ({mine})',
             )
         others = [r for r in door.rooms if r != current]
         if others:
             current = others[0]
         else:
             current, left_by = None, i
-    return orders
+    return tables, orders
 
 
 def _parse_polygon(t: TableReader) -> Polygon:
@@ -422,22 +531,42 @@ def parse_scenario(data: dict[str, Any], source: str, base_dir: str | PathLike[s
     :param base_dir: the folder the floorplan path is relative to (the scenario's folder)
     :returns: the scenario
     :raises InputError: on the first problem found: in the scenario (naming ``source``), or in
-        the floorplan file (naming that file)
+        the floorplan file (naming that file). Besides the keys and values: a start or point
+        not inside its room or nearer than ``agv.radius`` to one of its walls, an order that
+        does not follow from where the AGV is (a door not of its room, a point in a room no
+        chain of doors reaches, anything after a door leading outside), an obstacle on the
+        AGV at the start or at a point
     """
     source = str(source)
     top = TableReader(source, "", data, _TOP_KEYS)
     rel, fp = _load_floorplan(top, base_dir)
     start = _parse_start(top, fp)
-    orders = _parse_orders(top, fp, start)
+    tables, orders = _parse_orders(top, fp, start)
     obstacles = _parse_obstacles(top)
+    radius = fp.agv.radius
+    sx, sy = start.building(fp)
     for i, ob in enumerate(obstacles):
-        if _disc_hits(ob, start.x, start.y, fp.agv.radius):
+        if _disc_hits(ob, sx, sy, radius):
             raise InputError(
                 source,
                 f"obstacles[{i}]",
                 f"obstacle {i} overlaps the AGV at the start (a body of radius "
-                f"{fmt_len(fp.agv.radius)} m at ({fmt_len(start.x)}, {fmt_len(start.y)}))",
+                f"{fmt_len(radius)} m at {_local_text('start', start.room, start.x, start.y)}, "
+                f"({fmt_len(sx)}, {fmt_len(sy)}) in the building frame)",
             )
+    for t, order in zip(tables, orders):
+        if not isinstance(order, PointOrder):
+            continue
+        px, py = order.building(fp)
+        for i, ob in enumerate(obstacles):
+            if _disc_hits(ob, px, py, radius):
+                raise t.error(
+                    "",
+                    f"obstacles[{i}] overlaps the AGV at the "
+                    f"{_local_text('point', order.room, order.x, order.y)} "
+                    f"(({fmt_len(px)}, {fmt_len(py)}) in the building frame; a body of radius "
+                    f"{fmt_len(radius)} m)",
+                )
     sim = _parse_sim(top)
     return Scenario(
         source=source,
@@ -480,7 +609,8 @@ def scenario_to_toml(s: Scenario) -> str:
 
     The floorplan path is written as given (``s.floorplan_path``), so the text must be saved in
     the same folder as the original for it to resolve; :func:`load_scenario` of the result gives
-    back an equal scenario. Every value is written out, defaults included.
+    back an equal scenario. Every value is written out, defaults included; the start and point
+    orders room-local, as they were read.
     """
     lines = [
         "# bengala scenario (format: docs/file-formats.md)",
@@ -493,7 +623,11 @@ def scenario_to_toml(s: Scenario) -> str:
         f"heading_deg = {_num(s.start.heading_deg)}",
     ]
     for order in s.orders:
-        lines += ["", "[[orders]]", f"door = {_str(order.door)}"]
+        lines += ["", "[[orders]]"]
+        if isinstance(order, PointOrder):
+            lines += [f"room = {_str(order.room)}", f"x = {_num(order.x)}", f"y = {_num(order.y)}"]
+        else:
+            lines.append(f"door = {_str(order.door)}")
     for ob in s.obstacles:
         lines += ["", "[[obstacles]]"]
         if isinstance(ob, Circle):

@@ -1,5 +1,6 @@
 """Floorplan files: the example loads, every kind of mistake is reported with file, key and
-reason (never a traceback), and doors are placed on the right walls."""
+reason (never a traceback), doors are placed on the right walls, and rooms no door reaches are
+reported as warnings."""
 
 from __future__ import annotations
 
@@ -283,6 +284,146 @@ def test_any_door_that_loads_lies_within_its_wall(
 
 
 # ----------------------------------------------------------------------------------------------
+# the room graph: which rooms doors join, warnings for rooms no door reaches
+# ----------------------------------------------------------------------------------------------
+
+OFFICE = ROOT / "examples" / "office.toml"
+
+
+def test_the_office_is_one_connected_building_without_warnings() -> None:
+    fp = load_floorplan(OFFICE)
+    assert fp.components == (frozenset(r.id for r in fp.rooms),)
+    assert fp.component("office7") == fp.component("lab")
+    assert fp.warnings == ()
+
+
+def test_a_single_room_is_never_warned_about() -> None:
+    assert parse_floorplan(lab(), SRC).warnings == ()
+    assert parse_floorplan(plan([room("lab", 0, 0, 10, 6)]), SRC).warnings == ()
+
+
+def test_component_follows_two_room_doors_only() -> None:
+    fp = parse_floorplan(two_rooms_ew(), SRC)
+    assert fp.component("lab") == fp.component("hall") == {"lab", "hall"}
+    assert fp.warnings == ()
+    with pytest.raises(KeyError):
+        fp.component("nope")
+
+
+def test_a_room_no_door_reaches_is_a_warning_not_an_error() -> None:
+    data = two_rooms_ew()
+    data["rooms"].append(room("store", 0, 6, 4, 3))  # touches the lab, but no door
+    fp = parse_floorplan(data, SRC)
+    assert fp.component("store") == {"store"}
+    assert fp.warnings == (
+        'plan.toml: rooms[2]: room "store" is not connected to the other rooms by any door '
+        "(no route can reach it)",
+    )
+
+
+def test_a_room_whose_only_door_leads_outside_is_still_cut_off() -> None:
+    data = two_rooms_ew()
+    data["rooms"].append(room("shed", 0, -4, 4, 4))
+    data["doors"].append(door("gate", ["shed"], 0, -2))
+    fp = parse_floorplan(data, SRC)
+    assert fp.warnings == (
+        'plan.toml: rooms[2]: room "shed" is not connected to the other rooms by any door '
+        "(no route can reach it)",
+    )
+
+
+def test_a_cut_off_group_of_rooms_is_one_warning() -> None:
+    # a -ab- b -bc- c is the building; d -de- e is joined only to itself
+    data = plan(
+        [room("a", 0, 0, 4, 4), room("d", 0, 10, 4, 4), room("b", 4, 0, 4, 4),
+         room("c", 8, 0, 4, 4), room("e", 4, 10, 4, 4)],
+        [door("ab", ["a", "b"], 4, 2), door("bc", ["b", "c"], 8, 2), door("de", ["e", "d"], 4, 12)],
+    )
+    fp = parse_floorplan(data, SRC)
+    assert fp.components == (frozenset("abc"), frozenset("de"))
+    assert fp.warnings == (
+        'plan.toml: rooms[1]: rooms "d" and "e" are joined to each other but not to the other '
+        "rooms by any door (no route can reach them from there)",
+    )
+
+
+def test_when_no_group_is_largest_every_group_is_reported() -> None:
+    fp = parse_floorplan(plan([room("a", 0, 0, 4, 4), room("b", 4, 0, 4, 4), room("c", 8, 4, 4, 4)]), SRC)
+    assert [w.split(": ")[1] for w in fp.warnings] == ["rooms[0]", "rooms[1]", "rooms[2]"]
+
+
+def test_warnings_name_the_file_and_do_not_stop_it_loading(tmp_path: Path) -> None:
+    p = tmp_path / "x.toml"
+    p.write_text(
+        'name = "x"\n[[rooms]]\nid = "lab"\nx = 0\ny = 0\nlength = 4\nwidth = 4\n'
+        '[[rooms]]\nid = "store"\nx = 4\ny = 0\nlength = 4\nwidth = 4\n'
+    )
+    fp = load_floorplan(p)
+    assert fp.warnings[1] == (
+        f'{p}: rooms[1]: room "store" is not connected to the other rooms by any door '
+        "(no route can reach it)"
+    )
+
+
+def test_to_building_adds_the_south_west_corner_of_the_room() -> None:
+    fp = load_floorplan(OFFICE)
+    assert fp.to_building("office3", 2.0, 1.5) == (6.0, 9.5)  # office3's corner is (4, 8)
+    assert fp.to_building("lab", 2.0, 1.5) == (2.0, 1.5)  # the lab is at the origin
+    with pytest.raises(KeyError):
+        fp.to_building("nope", 0, 0)
+
+
+def _on_the_shared_wall(fp: Floorplan, d: Door) -> None:
+    """A two-room door's sides are opposite walls on one line, the opening inside both."""
+    a, b = (fp.door_side(d.id, rid) for rid in d.rooms)
+    assert {a.wall, b.wall} in ({"E", "W"}, {"N", "S"})
+    assert (a.lo, a.hi) == (b.lo, b.hi)
+    ra, rb = fp.room(a.room), fp.room(b.room)
+    line = {"E": ra.x2, "W": ra.x, "N": ra.y2, "S": ra.y}[a.wall]
+    assert line == pytest.approx({"E": rb.x2, "W": rb.x, "N": rb.y2, "S": rb.y}[b.wall], abs=1e-6)
+    for r in (ra, rb):
+        lo, hi = (r.y, r.y2) if a.wall in "EW" else (r.x, r.x2)
+        assert lo - 1e-6 <= a.lo < a.hi <= hi + 1e-6
+
+
+def test_every_door_between_two_office_rooms_is_on_the_wall_they_share() -> None:
+    fp = load_floorplan(OFFICE)
+    shared = [d for d in fp.doors if len(d.rooms) == 2]
+    assert len(shared) == 18
+    for d in shared:
+        _on_the_shared_wall(fp, d)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    side=st.sampled_from("EWNS"),
+    shift=st.floats(-2, 2, allow_nan=False) | st.floats(-5, 5, allow_nan=False),
+    gap=st.sampled_from([0.0, 0.0, 0.0, 1.0]),
+    along=st.floats(-1, 5, allow_nan=False),
+    width=st.floats(0.6, 2.5, allow_nan=False),
+)
+def test_a_door_of_two_rooms_loads_only_on_the_wall_they_share(
+    side: str, shift: float, gap: float, along: float, width: float
+) -> None:
+    """Property: room b (4 x 4) is put on one side of room a (0..4 x 0..4), touching it (gap 0)
+    or not, shifted along that side (so the rooms share part of a wall, a corner or nothing),
+    and a door between them is centred on that wall of a: it is refused with an InputError or
+    lies on the wall the two rooms share."""
+    bx, by = {"E": (4 + gap, shift), "W": (-4 - gap, shift), "N": (shift, 4 + gap), "S": (shift, -4 - gap)}[side]
+    dx, dy = {"E": (4, along), "W": (0, along), "N": (along, 4), "S": (along, 0)}[side]
+    data = plan([room("a", 0, 0, 4, 4), room("b", bx, by, 4, 4)], [door("d", ["a", "b"], dx, dy, width)])
+    try:
+        fp = parse_floorplan(data, SRC)
+    except InputError as e:
+        assert e.key.startswith("doors[0]"), str(e)
+        event("refused")
+        return
+    event("loaded")
+    assert gap == 0 and abs(shift) < 4
+    _on_the_shared_wall(fp, fp.door("d"))
+
+
+# ----------------------------------------------------------------------------------------------
 # rejections: every one names the key and says why
 # ----------------------------------------------------------------------------------------------
 
@@ -507,6 +648,9 @@ def load_or_input_error(data: Any) -> None:
     for d in fp.doors:
         for rid in d.rooms:
             fp.door_side(d.id, rid)
+    for w in fp.warnings:  # and its warnings are one-line messages about a room
+        assert w.startswith(f"{SRC}: rooms[") and "\n" not in w
+    assert sorted(rid for c in fp.components for rid in c) == sorted(r.id for r in fp.rooms)
 
 
 @settings(max_examples=300, deadline=None)

@@ -1,6 +1,7 @@
 """Scenario files: the example loads, every kind of mistake is reported with file, key and
-reason (never a traceback), the AGV's route through the doors is checked, and a scenario written
-back with scenario_to_toml loads to the same thing."""
+reason (never a traceback), the AGV's route through the doors is checked, the start and point
+orders are room-local (metres from the room's south-west corner), and a scenario written back
+with scenario_to_toml loads to the same thing."""
 
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ from host.floorplan import load_floorplan
 from sim.scenario import (
     Circle,
     DoorOrder,
+    PointOrder,
     Polygon,
     Scenario,
     SimSettings,
@@ -35,6 +37,7 @@ from sim.scenario import (
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
 SCENARIO = EXAMPLES / "lab-obstacles.toml"
+OFFICE = EXAMPLES / "office.toml"
 SRC = "scenario.toml"
 
 
@@ -131,6 +134,15 @@ def building(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def orders(*doors: str) -> list[dict[str, str]]:
     return [{"door": d} for d in doors]
+
+
+def point(room: str, x: float, y: float) -> dict[str, Any]:
+    return {"room": room, "x": x, "y": y}
+
+
+def office(**over: Any) -> dict[str, Any]:
+    """A valid scenario on examples/office.toml (start in the lab, which is at the origin)."""
+    return copy.deepcopy(scenario(**{"floorplan": "office.toml", "orders": orders("d1"), "obstacles": [], **over}))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -259,10 +271,10 @@ REJECTIONS = [
     ("start x a string", changed(("start", "x"), "1"), "start.x", "finite number"),
     ("start heading nan", changed(("start", "heading_deg"), math.nan), "start.heading_deg", "finite number"),
     ("unknown start room", changed(("start", "room"), "kitchen"), "start.room", 'unknown room "kitchen"'),
-    ("start outside its room", scenario(start=start(11, 3)), "start", 'is not inside room "lab"'),
-    ("start too near a wall", scenario(start=start(0.12, 3), obstacles=[]), "start", "start is 0.12 m from a wall; the AGV needs 0.25 m"),
+    ("start outside its room", scenario(start=start(11, 3)), "start", 'start (11.00, 3.00) from the south-west corner of room "lab" is not inside the room, which spans x = 0..10.00, y = 0..6.00 m from that corner (the corner is at (0.00, 0.00) in the building frame)'),
+    ("start too near a wall", scenario(start=start(0.12, 3), obstacles=[]), "start", 'start (0.12, 3.00) from the south-west corner of room "lab" is 0.12 m from the W wall of the room; the AGV needs 0.25 m (agv.radius)'),
     ("start too near the north wall", scenario(start=start(5, 5.9), obstacles=[]), "start", "N wall"),
-    ("start on the body of a circle", scenario(obstacles=[{"circle": {"x": 1.5, "y": 3.0, "r": 0.3}}]), "obstacles[0]", "obstacle 0 overlaps the AGV at the start"),
+    ("start on the body of a circle", scenario(obstacles=[{"circle": {"x": 1.5, "y": 3.0, "r": 0.3}}]), "obstacles[0]", 'obstacle 0 overlaps the AGV at the start (a body of radius 0.25 m at start (1.00, 3.00) from the south-west corner of room "lab", (1.00, 3.00) in the building frame)'),
     ("start touching a circle", scenario(obstacles=[{"circle": {"x": 1.65, "y": 3.0, "r": 0.4}}]), "obstacles[0]", "overlaps the AGV"),
     ("start inside a polygon", scenario(obstacles=[{"circle": {"x": 9, "y": 1, "r": 0.1}}, {"polygon": [[0, 0], [4, 0], [4, 6], [0, 6]]}]), "obstacles[1]", "obstacle 1 overlaps"),
     ("start near a polygon edge", scenario(obstacles=[{"polygon": [[1.2, 2], [3, 2], [3, 4], [1.2, 4]]}]), "obstacles[0]", "overlaps the AGV"),
@@ -271,8 +283,21 @@ REJECTIONS = [
     ("orders not an array", scenario(orders={"door": "d1"}), "orders", "array of tables"),
     ("order not a table", scenario(orders=["d1"]), "orders[0]", "must be a table"),
     ("order without a door", scenario(orders=[{}]), "orders[0].door", "missing required key"),
-    ("order to a point", scenario(orders=[{"room": "lab", "x": 5, "y": 3}]), "orders[0]", 'orders to a point (room, x, y) are not supported yet: use door = "..."'),
-    ("order with only x", scenario(orders=[{"x": 5}]), "orders[0]", "not supported yet"),
+    ("point order with only x", scenario(orders=[{"x": 5}]), "orders[0].room", "missing required key"),
+    ("point order without y", scenario(orders=[{"room": "lab", "x": 5}]), "orders[0].y", "missing required key"),
+    ("point order room not a string", scenario(orders=[point(3, 5, 5)]), "orders[0].room", "must be a string"),
+    ("point order x a string", scenario(orders=[point("lab", "5", 5)]), "orders[0].x", "finite number"),
+    ("point order y nan", scenario(orders=[point("lab", 5, math.nan)]), "orders[0].y", "finite number"),
+    ("point order x huge", scenario(orders=[point("lab", 1e9, 5)]), "orders[0].x", "must be between"),
+    ("point order in an unknown room", scenario(orders=[point("kitchen", 5, 5)]), "orders[0].room", 'unknown room "kitchen" (rooms are: "lab")'),
+    ("point outside its room", scenario(orders=[point("lab", 11, 3)]), "orders[0]", 'point (11.00, 3.00) from the south-west corner of room "lab" is not inside the room, which spans x = 0..10.00, y = 0..6.00 m'),
+    ("point with a negative coordinate", scenario(orders=[point("lab", 5, -0.5)]), "orders[0]", "is not inside the room"),
+    ("point too near the east wall", scenario(orders=[point("lab", 9.9, 3)]), "orders[0]", 'point (9.90, 3.00) from the south-west corner of room "lab" is 0.10 m from the E wall of the room; the AGV needs 0.25 m (agv.radius)'),
+    ("point too near the south wall", scenario(orders=[point("lab", 5, 0.2)]), "orders[0]", "0.20 m from the S wall"),
+    ("point on a circle", scenario(orders=[point("lab", 5.5, 3.2)]), "orders[0]", 'obstacles[0] overlaps the AGV at the point (5.50, 3.20) from the south-west corner of room "lab" ((5.50, 3.20) in the building frame; a body of radius 0.25 m)'),
+    ("point beside a polygon", scenario(orders=[point("lab", 5.2, 1.5)]), "orders[0]", "obstacles[1] overlaps the AGV at the point"),
+    ("second point on an obstacle", scenario(orders=[point("lab", 8, 5), point("lab", 5, 3), orders("d1")[0]]), "orders[1]", "obstacles[0] overlaps"),
+    ("point after leaving the building", scenario(orders=[*orders("d1"), point("lab", 8, 5)]), "orders[1]", 'no further order is possible: orders[0] (door "d1") leads outside the building'),
     ("order with door and point", scenario(orders=[{"door": "d1", "room": "lab"}]), "orders[0]", "not both"),
     ("unknown order key", scenario(orders=[{"dor": "d1"}]), "orders[0].dor", 'did you mean "door"'),
     ("order door not a string", scenario(orders=[{"door": 1}]), "orders[0].door", "must be a string"),
@@ -356,6 +381,183 @@ def test_orders_from_a_start_room_without_doors(tmp_path: Path) -> None:
     assert 'not a door of room "a"' in e.reason and "it has no doors" in e.reason
 
 
+# ----------------------------------------------------------------------------------------------
+# room-local coordinates: the start and point orders are measured from their room's corner
+# ----------------------------------------------------------------------------------------------
+
+
+def test_start_is_room_local_and_building_adds_the_rooms_corner() -> None:
+    # office3 has its south-west corner at (4.0, 8.0): (2.0, 1.5) in it is (6.0, 9.5)
+    s = parse(office(start=start(2.0, 1.5, "office3", 90), orders=orders("d10")))
+    assert s.start == Start("office3", 2.0, 1.5, 90.0)
+    assert s.start.building(s.floorplan) == (6.0, 9.5)
+    assert s.floorplan.room_at(*s.start.building(s.floorplan)).id == "office3"
+
+
+def test_rooms_at_the_origin_have_the_same_local_and_building_frame() -> None:
+    s = load_scenario(SCENARIO)
+    assert s.start.building(s.floorplan) == (s.start.x, s.start.y) == (1.0, 3.0)
+
+
+def test_start_given_in_the_building_frame_is_refused_with_a_hint() -> None:
+    e = rejected(office(start=start(6.0, 9.5, "office3"), orders=orders("d10")))
+    assert e.key == "start", str(e)
+    assert e.reason == (
+        'start (6.00, 9.50) from the south-west corner of room "office3" is not inside the room, '
+        "which spans x = 0..5.00, y = 0..6.00 m from that corner (the corner is at (4.00, 8.00) "
+        "in the building frame); (6.00, 9.50) in the building frame is in the room: that is "
+        "(2.00, 1.50) from its corner"
+    )
+
+
+def test_start_wall_clearance_is_checked_in_the_rooms_own_frame() -> None:
+    # 4.9 m from office3's corner is 0.1 m from its E wall (building x = 8.9 of 4..9)
+    e = rejected(office(start=start(4.9, 3.0, "office3"), orders=orders("d10")))
+    assert e.key == "start"
+    assert "is 0.10 m from the E wall of the room; the AGV needs 0.25 m (agv.radius)" in e.reason
+
+
+def test_obstacles_stay_in_the_building_frame() -> None:
+    here = {"circle": {"x": 6.0, "y": 9.5, "r": 0.3}}  # on the start, in the building frame
+    elsewhere = {"circle": {"x": 2.0, "y": 1.5, "r": 0.3}}  # the same numbers, but in the lab
+    s = parse(office(start=start(2.0, 1.5, "office3"), orders=orders("d10"), obstacles=[elsewhere]))
+    assert s.obstacles == (Circle(2.0, 1.5, 0.3),)
+    e = rejected(office(start=start(2.0, 1.5, "office3"), orders=orders("d10"), obstacles=[here]))
+    assert e.key == "obstacles[0]"
+    assert '(2.00, 1.50) from the south-west corner of room "office3", (6.00, 9.50) in the building frame' in e.reason
+
+
+# ----------------------------------------------------------------------------------------------
+# point orders
+# ----------------------------------------------------------------------------------------------
+
+OFFICE_TRIP = [
+    point("office3", 2.0, 1.5),  # lab -> office3, several rooms away, (6.0, 9.5)
+    {"door": "d10"},  # office3 -> corridor_b
+    point("meeting", 4.5, 2.0),  # corridor_b -> meeting, (19.5, 17.8)
+    {"door": "d19"},  # meeting -> hall
+    {"door": "d20"},  # out through the entrance
+]
+
+
+def test_point_orders_mixed_with_door_orders_on_the_office() -> None:
+    s = parse(office(orders=OFFICE_TRIP))
+    assert s.orders == (
+        PointOrder("office3", 2.0, 1.5),
+        DoorOrder("d10"),
+        PointOrder("meeting", 4.5, 2.0),
+        DoorOrder("d19"),
+        DoorOrder("d20"),
+    )
+    assert [o.building(s.floorplan) for o in s.orders if isinstance(o, PointOrder)] == [(6.0, 9.5), (19.5, 17.8)]
+
+
+def test_point_order_in_the_room_the_agv_is_in_and_points_in_a_row() -> None:
+    s = parse(scenario(orders=[point("lab", 8, 5), point("lab", 8, 1), {"door": "d1"}]))
+    assert [type(o).__name__ for o in s.orders] == ["PointOrder", "PointOrder", "DoorOrder"]
+
+
+def test_point_exactly_one_radius_from_two_walls_is_allowed() -> None:
+    s = parse(scenario(orders=[point("lab", 9.75, 0.25)], obstacles=[]))
+    assert s.orders == (PointOrder("lab", 9.75, 0.25),)
+
+
+def test_after_a_point_order_the_agv_is_in_the_points_room() -> None:
+    e = rejected(office(orders=[point("office3", 2.0, 1.5), {"door": "d1"}]))
+    assert e.key == "orders[1].door", str(e)
+    assert e.reason == (
+        'door "d1" is not a door of room "office3", where the AGV is after orders[0] '
+        '(its doors: "d9", "d10")'
+    )
+
+
+def test_point_order_given_in_the_building_frame_is_refused_with_a_hint() -> None:
+    e = rejected(office(orders=[point("office3", 6.0, 9.5)]))
+    assert e.key == "orders[0]"
+    assert e.reason.startswith('point (6.00, 9.50) from the south-west corner of room "office3" is not inside the room')
+    assert e.reason.endswith("that is (2.00, 1.50) from its corner")
+
+
+def test_point_after_a_door_to_the_outside_is_refused() -> None:
+    e = rejected(office(orders=[{"door": "d5"}, point("lab", 5, 3)]))
+    assert e.key == "orders[1]"
+    assert e.reason == 'no further order is possible: orders[0] (door "d5") leads outside the building'
+
+
+DISCONNECTED = BUILDING + """
+[[rooms]]
+id = "store"
+x = 0
+y = 6
+length = 4
+width = 3
+[[rooms]]
+id = "annex"
+x = 0
+y = -4
+length = 4
+width = 4
+[[rooms]]
+id = "annex2"
+x = 4
+y = -4
+length = 4
+width = 4
+[[doors]]
+id = "ann"
+rooms = ["annex", "annex2"]
+x = 4
+y = -2
+width = 1
+[[doors]]
+id = "side"
+rooms = ["annex"]
+x = 0
+y = -2
+width = 1
+"""
+
+
+@pytest.fixture(scope="module")
+def disconnected(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """building.toml plus a store no door reaches and an annex pair joined only to each other
+    (and to the outside by "side")."""
+    d = tmp_path_factory.mktemp("disconnected")
+    (d / "plan.toml").write_text(DISCONNECTED)
+    return d
+
+
+@pytest.mark.parametrize(
+    ("start_at", "trip", "key", "reason"),
+    [
+        (start(1, 3), [point("store", 2, 1.5)], "orders[0].room",
+         'room "store" cannot be reached from room "lab", the start room: room "store" is not connected to the other rooms by any door'),
+        (start(1, 3), [point("annex2", 2, 2)], "orders[0].room",
+         'room "annex2" cannot be reached from room "lab", the start room: no chain of doors joins them (from there the AGV can reach "lab", "hall")'),
+        (start(1, 3), [{"door": "mid"}, point("annex", 2, 2)], "orders[1].room",
+         'room "annex" cannot be reached from room "hall", where the AGV is after orders[0]: no chain of doors joins them (from there the AGV can reach "lab", "hall")'),
+        (start(2, 1.5, "store"), [point("lab", 5, 3)], "orders[0].room",
+         'room "lab" cannot be reached from room "store", the start room: room "store" has no door to another room'),
+    ],
+    ids=["into an isolated room", "into another group", "after a door", "out of an isolated room"],
+)
+def test_point_in_a_room_no_door_reaches_is_refused(
+    disconnected: Path, start_at: dict[str, Any], trip: list[dict[str, Any]], key: str, reason: str
+) -> None:
+    e = rejected(scenario(floorplan="plan.toml", start=start_at, orders=trip, obstacles=[]), disconnected)
+    assert (e.key, e.reason) == (key, reason)
+
+
+def test_trips_within_a_group_of_rooms_are_fine_even_if_it_is_cut_off(disconnected: Path) -> None:
+    s = parse(scenario(floorplan="plan.toml", start=start(2, 1.5, "store"), orders=[point("store", 1, 1)], obstacles=[]), disconnected)
+    assert s.orders == (PointOrder("store", 1.0, 1.0),)
+    trip = [point("annex2", 2, 2), {"door": "ann"}, {"door": "side"}]
+    s = parse(scenario(floorplan="plan.toml", start=start(1, 1, "annex"), orders=trip, obstacles=[]), disconnected)
+    assert s.start.building(s.floorplan) == (1.0, -3.0)
+    assert s.orders[0].building(s.floorplan) == (6.0, -2.0)
+    assert len(s.floorplan.warnings) == 3  # the groups tie for largest, so each one is reported
+
+
 def test_floorplan_errors_name_the_floorplan_file(tmp_path: Path) -> None:
     (tmp_path / "broken.toml").write_text(
         'name = "b"\n[[rooms]]\nid = "a"\nx = 0\ny = 0\nlength = -4\nwidth = 4\n'
@@ -420,6 +622,50 @@ def test_awkward_floorplan_file_names_are_written_as_valid_toml(tmp_path: Path) 
     assert parse_scenario(tomllib.loads(scenario_to_toml(s)), SRC, tmp_path) == s
 
 
+def test_office_scenario_with_points_and_a_room_local_start_round_trips(tmp_path: Path) -> None:
+    shutil.copy(OFFICE, tmp_path / "office.toml")
+    s = parse(office(start=start(2.0, 1.5, "office3", 45), orders=[{"door": "d9"}, *OFFICE_TRIP]), tmp_path)
+    text = scenario_to_toml(s)
+    assert '[start]\nroom = "office3"\nx = 2.0\ny = 1.5\n' in text  # room-local, as written
+    assert '[[orders]]\nroom = "meeting"\nx = 4.5\ny = 2.0\n' in text
+    (tmp_path / "trip.toml").write_text(text)
+    back = load_scenario(tmp_path / "trip.toml")
+    assert (back.start, back.orders) == (s.start, s.orders)
+    assert back.start.building(back.floorplan) == (6.0, 9.5)
+
+
+@st.composite
+def office_trips(draw: st.DrawFn) -> dict[str, Any]:
+    """Random room-local starts and point orders anywhere in the office (every room is reachable
+    from every other); coordinates within each room's configuration space."""
+    fp = load_floorplan(OFFICE)
+    r = fp.agv.radius
+
+    def somewhere() -> tuple[str, float, float]:
+        room = draw(st.sampled_from(fp.rooms))
+        return room.id, draw(st.floats(r, room.length - r)), draw(st.floats(r, room.width - r))
+
+    rid, x, y = somewhere()
+    trip = [point(*somewhere()) for _ in range(draw(st.integers(1, 5)))]
+    return office(start=start(x, y, rid, draw(st.floats(-360, 360))), orders=trip)
+
+
+@settings(max_examples=100, deadline=None)
+@given(office_trips())
+def test_random_point_trips_on_the_office_load_and_round_trip(data: dict[str, Any]) -> None:
+    s = parse(data)
+    fp = s.floorplan
+    for o, d in zip(s.orders, data["orders"]):
+        room = fp.room(d["room"])
+        assert o == PointOrder(d["room"], d["x"], d["y"])  # kept room-local
+        assert o.building(fp) == (room.x + d["x"], room.y + d["y"])
+        assert fp.room_at(*o.building(fp)) is not None
+    text = scenario_to_toml(s)
+    back = parse_scenario(tomllib.loads(text), SRC, EXAMPLES)
+    assert back == s
+    assert scenario_to_toml(back) == text
+
+
 coord = st.floats(-20, 20, allow_nan=False)
 
 
@@ -479,7 +725,7 @@ toml_values = st.recursive(
         st.booleans(),
         st.integers(),
         st.floats(),
-        st.sampled_from([0, -1, -0.0, 1e-300, 1e300, math.inf, math.nan, "lab", "d1", "lab.toml", ""]),
+        st.sampled_from([0, -1, -0.0, 1e-300, 1e300, math.inf, math.nan, "lab", "d1", "lab.toml", "office.toml", "office3", "d10", ""]),
         st.text(max_size=10),
         st.datetimes(),
         st.dates(),
@@ -497,15 +743,20 @@ def mutated_scenarios(draw: st.DrawFn) -> dict[str, Any]:
             {"circle": {"x": 5.0, "y": 3.0, "r": 0.4}},
             {"polygon": [[4.0, 1.0], [5.0, 1.0], [5.0, 2.0]]},
         ],
-        orders=orders("d1"),
+        orders=[point("lab", 8.0, 5.0), *orders("d1")],
     )
     mutate(draw, data, toml_values)
     return data
 
 
-@settings(max_examples=300, deadline=None)
-@given(mutated_scenarios())
-def test_random_mutations_of_a_valid_scenario_load_or_raise_input_error(data: dict[str, Any]) -> None:
+@st.composite
+def mutated_office_scenarios(draw: st.DrawFn) -> dict[str, Any]:
+    data = office(start=start(2.0, 1.5, "office3"), orders=[{"door": "d9"}, *OFFICE_TRIP])
+    mutate(draw, data, toml_values)
+    return data
+
+
+def load_or_input_error(data: Any) -> None:
     try:
         s = parse(data)
     except InputError as e:
@@ -514,8 +765,23 @@ def test_random_mutations_of_a_valid_scenario_load_or_raise_input_error(data: di
         return
     event("loaded")
     assert isinstance(s, Scenario)
-    # whatever loads can be written and read back
+    # whatever loads can be written and read back, and its points are in their rooms
     assert parse_scenario(tomllib.loads(scenario_to_toml(s)), SRC, EXAMPLES) == s
+    for o in (s.start, *s.orders):
+        if not isinstance(o, DoorOrder):
+            assert s.floorplan.room(o.room).contains(*o.building(s.floorplan))
+
+
+@settings(max_examples=300, deadline=None)
+@given(mutated_scenarios())
+def test_random_mutations_of_a_valid_scenario_load_or_raise_input_error(data: dict[str, Any]) -> None:
+    load_or_input_error(data)
+
+
+@settings(max_examples=150, deadline=None)
+@given(mutated_office_scenarios())
+def test_random_mutations_of_an_office_trip_load_or_raise_input_error(data: dict[str, Any]) -> None:
+    load_or_input_error(data)
 
 
 @settings(max_examples=100, deadline=None)
