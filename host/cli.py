@@ -276,16 +276,29 @@ def _cmd_tables_show(a: argparse.Namespace) -> int:
     print(f"image {path}: {len(buf)} bytes, format version {version}")
     print(f"AGV radius {img.radius_mm / 1000:.3f} m, requested grid spacing "
           f"{img.spacing_um * 1e-6:.4f} m")
-    print(f"{_plural(len(img.rooms), 'room')} (building frame, south-west corner and size):")
-    rows: list[tuple[object, ...]] = [(k, img.room_names[k], f"({x / 1000:.3f}, {y / 1000:.3f})",
-             f"{ln / 1000:.3f} x {wd / 1000:.3f}") for k, (x, y, ln, wd) in enumerate(img.rooms)]
-    for line in _text_table(("#", "room", "corner [m]", "size [m]"), rows, right="r"):
+    print(f"{_plural(len(img.rooms), 'room')} (building frame, south-west corner and size; "
+          "route weight):")
+    rows: list[tuple[object, ...]] = [
+        (k, img.room_names[k], f"({x / 1000:.3f}, {y / 1000:.3f})",
+         f"{ln / 1000:.3f} x {wd / 1000:.3f}", f"{img.room_weights[k] / 256:g}")
+        for k, (x, y, ln, wd) in enumerate(img.rooms)]
+    for line in _text_table(("#", "room", "corner [m]", "size [m]", "weight"), rows,
+                            right="r   r"):
         print(line)
     print(f"{_plural(len(img.doors), 'door')}:")
     rows = [(k, img.door_names[k], f"({x / 1000:.3f}, {y / 1000:.3f})", f"{w / 1000:.3f}",
              f"{room_name(ra)} | {room_name(rb)}") for k, (x, y, w, ra, rb) in enumerate(img.doors)]
     for line in _text_table(("#", "door", "centre [m]", "width [m]", "rooms"), rows, right="r"):
         print(line)
+    # the connectivity graph the AGV searches on board: one line per door, its neighbours
+    print(f"door graph, {_plural(len(img.edges), 'edge')} (two doors of a common room; cost = "
+          "distance between centres x room weight [m]):")
+    nbrs: list[list[str]] = [[] for _ in img.doors]
+    for a, b, r, w in img.edges:
+        nbrs[a].append(f"{img.door_names[b]} {w / 1000:.2f} ({room_name(r)})")
+        nbrs[b].append(f"{img.door_names[a]} {w / 1000:.2f} ({room_name(r)})")
+    for k, ns in enumerate(nbrs):
+        print(f"  {img.door_names[k]}: " + (", ".join(ns) if ns else "(no edge)"))
     print(f"{_plural(len(img.tables), 'table')} (grid origin in the building frame; door segment "
           "along the side, from the origin, shrunk by the AGV radius):")
     rows = []
@@ -413,7 +426,7 @@ def _quoted_list(ids: Iterable[str]) -> str:
 
 
 def _place(text: str, option: str):
-    """ROOM:X,Y -> host.route.Place."""
+    """ROOM:X,Y (room-local: metres from the room's south-west corner) -> host.route.Place."""
     from host.route import Place
 
     room, sep, rest = text.partition(":")
@@ -425,15 +438,15 @@ def _place(text: str, option: str):
         if not (math.isfinite(x) and math.isfinite(y)):
             raise ValueError
     except ValueError:
-        raise UsageError(f"{option}: expected ROOM:X,Y in metres, e.g. lab:1.0,3.0 "
-                         f"(got {text!r})") from None
+        raise UsageError(f"{option}: expected ROOM:X,Y in metres from the room's south-west "
+                         f"corner, e.g. lab:1.0,3.0 (got {text!r})") from None
     return Place(room, x, y)
 
 
 def _cmd_route(a: argparse.Namespace) -> int:
     """The best door sequence between two points; exit 0 found, 1 no way."""
     from host.floorplan import load_floorplan
-    from host.route import plan_route
+    from host.route import Place, building_xy, plan_route
 
     start, goal = _place(a.start, "--from"), _place(a.goal, "--to")
     plot_path = Path(a.plot) if a.plot else None
@@ -459,7 +472,10 @@ def _cmd_route(a: argparse.Namespace) -> int:
     if plot_path:
         from host.plots import plot_route
 
-        _write_atomic(plot_path, lambda tmp: plot_route(fp, start, goal, route, tmp), "--plot")
+        # the figure is in the building frame: S and G as the search placed them
+        bs = Place(start.room, *building_xy(fp, start))
+        bg = Place(goal.room, *building_xy(fp, goal))
+        _write_atomic(plot_path, lambda tmp: plot_route(fp, bs, bg, route, tmp), "--plot")
         print(f"wrote {plot_path}")
     return 0 if route is not None else 1
 
@@ -604,13 +620,17 @@ def build_parser() -> argparse.ArgumentParser:
     route = sub.add_parser("route", help="the best door sequence between two points",
                            description="Search the connectivity graph (a node per door, edges "
                                        "between doors of a common room weighted by distance "
-                                       "x room weight) with the code the AGV runs on board. "
-                                       "Exit status 0 when a way exists, 1 when none.")
+                                       "x room weight) with the code the AGV runs on board, "
+                                       "on the integers of the table image. Points are "
+                                       "room-local: ROOM:X,Y in metres from the room's "
+                                       "south-west corner. Exit status 0 when a way exists, 1 "
+                                       "when none.")
     route.add_argument("floorplan", metavar="FLOORPLAN", help="floorplan TOML file")
     route.add_argument("--from", dest="start", metavar="ROOM:X,Y", required=True,
-                       help="start, e.g. lab:1.0,3.0")
+                       help="start, room-local [m from the room's south-west corner], "
+                            "e.g. lab:1.0,3.0")
     route.add_argument("--to", dest="goal", metavar="ROOM:X,Y", required=True,
-                       help="goal, e.g. office3:2.0,1.5")
+                       help="goal, room-local, e.g. office3:2.0,1.5")
     route.add_argument("--block", metavar="DOOR", action="append",
                        help="a door to treat as blocked (repeatable)")
     route.add_argument("--plot", metavar="FILE", help="draw the floorplan, the door graph and "

@@ -18,6 +18,7 @@ from host import harmonic
 from host.errors import InputError
 from host.floorplan import Floorplan
 from shared import tableformat as tf
+from shared.doorgraph import door_edges
 
 DEFAULT_SPACING = 0.10   # m
 DEFAULT_TERMS = 500
@@ -158,14 +159,69 @@ def _mm(x: float) -> int:
     return int(round(x * 1000.0))
 
 
+@dataclass(frozen=True)
+class ImageGraph:
+    """The floorplan as the image's integers: what the AGV reads and searches on board.
+
+    ``rooms[k]``: ``(x_mm, y_mm, length_mm, width_mm)``, building frame; ``room_weights[k]``:
+    Q8 (1.0 = 256); ``doors[k]``: ``(x_mm, y_mm, width_mm, room_a, room_b)``, the door's centre
+    in the building frame, ``room_b = 0xFF`` for an outer door; ``edges``: the connectivity
+    graph, ``shared.doorgraph.door_edges`` of those very integers. Indices follow file order.
+    """
+
+    rooms: tuple[tuple[int, int, int, int], ...]
+    room_weights: tuple[int, ...]
+    doors: tuple[tuple[int, int, int, int, int], ...]
+    edges: tuple[tuple[int, int, int, int], ...]
+
+
+def image_graph(fp: Floorplan) -> ImageGraph:
+    """The rooms, doors and door graph of ``fp`` exactly as the table image holds them.
+
+    :raises InputError: more rooms or doors than the records can index, a room weight that
+        Q8 in a u16 cannot represent, or an edge weight beyond a u32
+    """
+    if len(fp.rooms) > tf.NO_ROOM:
+        raise InputError(fp.source, "rooms", f"{len(fp.rooms)} rooms: the table image holds at "
+                         f"most {tf.NO_ROOM} (room indices are bytes, 0xFF means outside)")
+    if len(fp.doors) > 256:
+        raise InputError(fp.source, "doors", f"{len(fp.doors)} doors: the table image holds "
+                         "at most 256 (door indices are bytes)")
+    room_index = {r.id: k for k, r in enumerate(fp.rooms)}
+    weights = []
+    for k, r in enumerate(fp.rooms):
+        q = round(r.weight * 256)
+        if not 1 <= q <= 0xFFFF:
+            raise InputError(fp.source, f"rooms[{k}].weight", f"{r.weight!r} cannot be stored "
+                             "in the table image: weights are kept in steps of 1/256, from "
+                             "1/256 (0.0039) to 65535/256 (255.996)")
+        weights.append(q)
+    doors = tuple((_mm(d.x), _mm(d.y), _mm(d.width), room_index[d.rooms[0]],
+                   room_index[d.rooms[1]] if len(d.rooms) > 1 else tf.NO_ROOM)
+                  for d in fp.doors)
+    edges = tuple(door_edges(weights, list(doors)))
+    for a, b, room, w in edges:
+        if w > 0xFFFFFFFF:
+            raise InputError(fp.source, f"rooms[{room}].weight", f"the cost between doors "
+                             f'"{fp.doors[a].id}" and "{fp.doors[b].id}" ({w} mm x weight) '
+                             "exceeds the image's u32: lower the room's weight")
+    rooms = tuple((_mm(r.x), _mm(r.y), _mm(r.length), _mm(r.width)) for r in fp.rooms)
+    return ImageGraph(rooms, tuple(weights), doors, edges)
+
+
 def encode_image(fp: Floorplan, tables: list[BuiltTable], spacing: float = DEFAULT_SPACING) -> bytes:
-    """Serialise the floorplan and its tables into a version-1 image with its CRC-32."""
+    """Serialise the floorplan, its door graph and its tables into a version-2 image with its
+    CRC-32.
+
+    :raises InputError: for a floorplan the records cannot represent (see :func:`image_graph`)
+    """
+    graph = image_graph(fp)
     room_index = {r.id: k for k, r in enumerate(fp.rooms)}
     door_index = {d.id: k for k, d in enumerate(fp.doors)}
     names = b"".join(bytes([len(s.encode())]) + s.encode()
                      for s in [r.id for r in fp.rooms] + [d.id for d in fp.doors])
     head_len = (tf.FILE_LEN + tf.ROOM_LEN * len(fp.rooms) + tf.DOOR_LEN * len(fp.doors)
-                + tf.TABLE_LEN * len(tables))
+                + tf.EDGE_LEN * len(graph.edges) + tf.TABLE_LEN * len(tables))
     names_off = head_len
     off = names_off + len(names)
     recs, payload = [], []
@@ -182,16 +238,17 @@ def encode_image(fp: Floorplan, tables: list[BuiltTable], spacing: float = DEFAU
         payload.append(blob)
         off += len(blob)
     total = off + 4
+    if len(graph.edges) > 0xFFFF:
+        raise InputError(fp.source, "doors", f"{len(graph.edges)} door-graph edges: the table "
+                         "image holds at most 65535")
     head = struct.pack(tf.FILE_FMT, tf.MAGIC, tf.VERSION, tf.FILE_LEN, len(fp.rooms),
                        len(fp.doors), len(tables), _mm(fp.agv.radius), round(spacing * 1e6),
-                       names_off, total, 0)
-    rooms = b"".join(struct.pack(tf.ROOM_FMT, _mm(r.x), _mm(r.y), _mm(r.length), _mm(r.width))
-                     for r in fp.rooms)
-    doors = b"".join(
-        struct.pack(tf.DOOR_FMT, _mm(d.x), _mm(d.y), _mm(d.width), room_index[d.rooms[0]],
-                    room_index[d.rooms[1]] if len(d.rooms) > 1 else tf.NO_ROOM, 0)
-        for d in fp.doors)
-    body = head + rooms + doors + b"".join(recs) + names + b"".join(payload)
+                       names_off, total, len(graph.edges), 0)
+    rooms = b"".join(struct.pack(tf.ROOM_FMT, *r, q, 0)
+                     for r, q in zip(graph.rooms, graph.room_weights, strict=True))
+    doors = b"".join(struct.pack(tf.DOOR_FMT, *d, 0) for d in graph.doors)
+    edges = b"".join(struct.pack(tf.EDGE_FMT, a, b, room, 0, w) for a, b, room, w in graph.edges)
+    body = head + rooms + doors + edges + b"".join(recs) + names + b"".join(payload)
     assert len(body) == total - 4
     return body + struct.pack("<I", zlib.crc32(body) & 0xFFFFFFFF)
 

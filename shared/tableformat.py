@@ -1,10 +1,17 @@
 """The table image: the bytes the host builds and the AGV keeps, written down once.
 
-Layout, version 1 (all little-endian; see docs/table-image.md for the why of each field)::
+Layout, version 2 (all little-endian; see docs/table-image.md for the why of each field)::
 
     file header      32 bytes   FILE_FMT
-    room records     16 bytes each   ROOM_FMT   x_mm, y_mm, length_mm, width_mm (building frame)
-    door records     16 bytes each   DOOR_FMT   x_mm, y_mm, width_mm, room_a, room_b (0xFF: none)
+    room records     20 bytes each   ROOM_FMT   x_mm, y_mm, length_mm, width_mm (building frame),
+                                                weight_q8 (u16, 1.0 = 256), pad
+    door records     16 bytes each   DOOR_FMT   x_mm, y_mm (centre, building frame), width_mm,
+                                                room_a, room_b (0xFF: outside), pad
+    edge records      8 bytes each   EDGE_FMT   a, b (door indices, a < b), room, pad,
+                                                weight (u32, mm x room weight): the
+                                                connectivity graph, exactly
+                                                ``shared.doorgraph.door_edges`` of the rooms'
+                                                weights and the door records
     table records    48 bytes each   TABLE_FMT  one per (room, door): the grid and where its data is
     name table       u8 length + UTF-8 bytes, rooms first, then doors
     payloads         per table: block exponents (u8, one per 4x4 block), then mantissas (u16 LE)
@@ -23,6 +30,8 @@ The parser is MicroPython-compatible (``struct`` at load time only, never in the
 
 import struct
 
+from shared.doorgraph import door_edges
+
 try:
     from binascii import crc32
 except ImportError:  # pragma: no cover - every supported port has binascii.crc32
@@ -31,14 +40,16 @@ except ImportError:  # pragma: no cover - every supported port has binascii.crc3
 _StructError = getattr(struct, "error", ValueError)   # MicroPython raises ValueError
 
 MAGIC = b"BGLA"
-VERSION = 1
-FILE_FMT = "<4sHHHHHHIIII"   # magic, version, header_len, n_rooms, n_doors, n_tables,
-#                              radius_mm, spacing_um, names_off, total_len, reserved(2)
+VERSION = 2
+FILE_FMT = "<4sHHHHHHIIIHH"  # magic, version, header_len, n_rooms, n_doors, n_tables,
+#                              radius_mm, spacing_um, names_off, total_len, n_edges, reserved
 FILE_LEN = 32
-ROOM_FMT = "<iiii"
-ROOM_LEN = 16
-DOOR_FMT = "<iiiBBH"
+ROOM_FMT = "<iiiiHH"         # x_mm, y_mm, length_mm, width_mm, weight_q8, pad
+ROOM_LEN = 20
+DOOR_FMT = "<iiiBBH"         # x_mm, y_mm, width_mm, room_a, room_b, pad
 DOOR_LEN = 16
+EDGE_FMT = "<BBBBI"          # a, b, room, pad, weight [mm x room weight]
+EDGE_LEN = 8
 TABLE_FMT = "<BBBBHHiiIIHHhBBiiII"
 # room, door, fmt, block_log2, nx, ny, ox_mm, oy_mm, hx_um, hy_um, sx, sy, se, door_side, pad,
 # door_lo_mm, door_hi_mm, exp_off, man_off
@@ -101,7 +112,7 @@ class Image:
         if n < FILE_LEN + 4:
             raise ImageError("image too short (%d bytes)" % n)
         (magic, version, header_len, n_rooms, n_doors, n_tables, radius_mm, spacing_um,
-         names_off, total_len, _) = struct.unpack_from(FILE_FMT, buf, 0)
+         names_off, total_len, n_edges, _) = struct.unpack_from(FILE_FMT, buf, 0)
         if magic != MAGIC:
             raise ImageError("not a bengala table image (bad magic)")
         if version != VERSION:
@@ -114,15 +125,43 @@ class Image:
         self.radius_mm = radius_mm
         self.spacing_um = spacing_um
         off = FILE_LEN
-        self.rooms = []
-        for _ in range(n_rooms):
-            self.rooms.append(struct.unpack_from(ROOM_FMT, buf, off))
+        self.rooms = []           # (x_mm, y_mm, length_mm, width_mm), building frame
+        self.room_weights = []    # Q8, 1.0 = 256
+        for k in range(n_rooms):
+            x, y, ln, wd, q, _p = struct.unpack_from(ROOM_FMT, buf, off)
+            if q < 1:
+                raise ImageError("room %d: weight 0 (the weight is Q8, at least 1/256)" % k)
+            self.rooms.append((x, y, ln, wd))
+            self.room_weights.append(q)
             off += ROOM_LEN
-        self.doors = []
-        for _ in range(n_doors):
+        self.doors = []           # (x_mm, y_mm, width_mm, room_a, room_b), centre, building frame
+        for k in range(n_doors):
             x, y, w, ra, rb, _p = struct.unpack_from(DOOR_FMT, buf, off)
+            if ra >= n_rooms or (rb >= n_rooms and rb != NO_ROOM) or ra == rb:
+                raise ImageError("door %d: bad room index (%d, %d; %d rooms)"
+                                 % (k, ra, rb, n_rooms))
             self.doors.append((x, y, w, ra, rb))
             off += DOOR_LEN
+        self.edges = []           # (a, b, room, weight [mm x room weight]), the door graph
+        for k in range(n_edges):
+            a, b, room, _p, w = struct.unpack_from(EDGE_FMT, buf, off)
+            if not a < b < n_doors or room >= n_rooms or w < 1:
+                raise ImageError("edge %d: bad door or room index or weight (%d, %d, room %d, "
+                                 "weight %d; %d doors, %d rooms)"
+                                 % (k, a, b, room, w, n_doors, n_rooms))
+            if room not in self.doors[a][3:] or room not in self.doors[b][3:]:
+                raise ImageError("edge %d: doors %d and %d do not both open into room %d"
+                                 % (k, a, b, room))
+            self.edges.append((a, b, room, w))
+            off += EDGE_LEN
+        want = door_edges(self.room_weights, self.doors)
+        if want != self.edges:
+            k = 0
+            while k < len(want) and k < len(self.edges) and want[k] == self.edges[k]:
+                k += 1
+            raise ImageError("edge records are not the door graph of the door records (first "
+                             "difference at edge %d of %d, expected %d)"
+                             % (k, len(self.edges), len(want)))
         self.tables = []
         for _ in range(n_tables):
             t = TableInfo(struct.unpack_from(TABLE_FMT, buf, off))

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import struct
 import zlib
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -22,8 +23,9 @@ from hypothesis.extra import numpy as hnp
 from host import harmonic
 from host.errors import InputError
 from host.floorplan import Floorplan, parse_floorplan
-from host.tables import build_tables, dequantize, encode_image, make_grid, quantize
+from host.tables import build_tables, dequantize, encode_image, image_graph, make_grid, quantize
 from shared import tableformat as tf
+from shared.doorgraph import door_edges
 from shared.tableformat import Image, ImageError
 
 BS = 1 << tf.BLOCK_LOG2
@@ -283,12 +285,122 @@ def test_wrong_magic_is_refused() -> None:
         Image(buf)
 
 
-def test_another_format_version_is_refused_even_with_a_good_crc() -> None:
-    """An image of version 2 with a valid CRC: the parser must not guess at its layout."""
+@pytest.mark.parametrize("version", [1, tf.VERSION + 1])
+def test_another_format_version_is_refused_even_with_a_good_crc(version: int) -> None:
+    """An image of version 1 (no room weights, no door graph) or of a later version with a
+    valid CRC: the parser must not guess at its layout."""
     body = bytearray(SMALL_IMAGE[:-4])
-    struct.pack_into("<H", body, 4, tf.VERSION + 1)
-    with pytest.raises(ImageError, match="format version 2"):
+    struct.pack_into("<H", body, 4, version)
+    with pytest.raises(ImageError, match=f"format version {version}, this build reads "
+                                         f"version {tf.VERSION}"):
         Image(recrc(body))
+
+
+# ----------------------------------------------------------------------------------------------
+# Version 2: room weights and the door graph in the image
+# ----------------------------------------------------------------------------------------------
+
+# The loop of tests/host/loop.toml with weights: a -[ab]- b -[bc]- c in a row, hall h above
+# joined to a (ah) and c (ch); b also has an outer door (bo) in its south wall.
+WEIGHTED = floorplan(
+    [room("a", 0, 0, 4, 4) | {"weight": 1.0}, room("b", 4, 0, 4, 4) | {"weight": 2.5},
+     room("c", 8, 0, 4, 4) | {"weight": 0.3}, room("h", 0, 4, 12, 2) | {"weight": 1 / 256}],
+    [door("ab", ["a", "b"], 4, 2), door("bc", ["b", "c"], 8, 2), door("ah", ["a", "h"], 1, 4),
+     door("ch", ["c", "h"], 11, 4), door("bo", ["b"], 6.0, 0, 0.9)],
+)
+W_GRAPH = image_graph(WEIGHTED)
+W_IMAGE = encode_image(WEIGHTED, [], SPACING)          # the graph alone: no tables needed
+_EDGES_OFF = tf.FILE_LEN + tf.ROOM_LEN * 4 + tf.DOOR_LEN * 5
+
+
+def test_room_weights_and_door_graph_round_trip() -> None:
+    """What the host computed is what the AGV parses: Q8 weights (round(weight * 256)), door
+    centres in building-frame mm, and the edges of shared.doorgraph.door_edges on those very
+    integers, in (room, a, b) order; the header's edge count at offset 28."""
+    img = Image(W_IMAGE)
+    assert img.room_weights == list(W_GRAPH.room_weights) == [256, 640, 77, 1]
+    assert img.doors == list(W_GRAPH.doors)
+    assert [(x, y) for x, y, *_ in img.doors] == [(round(d.x * 1000), round(d.y * 1000))
+                                                   for d in WEIGHTED.doors]
+    assert img.edges == list(W_GRAPH.edges) == door_edges(img.room_weights, img.doors)
+    # hand calculation: a: ab-ah sqrt(3^2 + 2^2) m = 3605.55 mm x 1 -> 3606; b: ab-bc 4000 x
+    # 2.5, ab-bo and bc-bo sqrt(2^2 + 2^2) = 2828.43 x 2.5 = 7071.07 -> 7072; c: bc-ch
+    # 3605.55 x 77/256 = 1084.5 -> 1085; h: ah-ch 10000 / 256 = 39.06 -> 40
+    assert img.edges == [(0, 2, 0, 3606), (0, 1, 1, 10000), (0, 4, 1, 7072), (1, 4, 1, 7072),
+                         (1, 3, 2, 1085), (2, 3, 3, 40)]
+    assert struct.unpack_from("<H", W_IMAGE, 28)[0] == 6
+    assert struct.unpack_from(tf.EDGE_FMT, W_IMAGE, _EDGES_OFF + tf.EDGE_LEN) == (0, 1, 1, 0,
+                                                                                  10000)
+    assert struct.unpack_from(tf.ROOM_FMT, W_IMAGE, tf.FILE_LEN + tf.ROOM_LEN) == (
+        4000, 0, 4000, 4000, 640, 0)
+
+
+def test_an_image_of_the_office_example_holds_its_whole_door_graph() -> None:
+    from host.floorplan import load_floorplan
+
+    fp = load_floorplan(Path(__file__).parents[2] / "examples" / "office.toml")
+    img = Image(encode_image(fp, [], SPACING))
+    assert len(img.edges) == len(image_graph(fp).edges) > len(fp.doors)
+    assert {(img.door_names[a], img.door_names[b]) for a, b, _, _ in img.edges} >= {
+        ("d1", "d9"), ("d9", "d10"), ("d7", "d8")}
+
+
+def _patched(fmt: str, off: int, *values: int) -> bytes:
+    body = bytearray(W_IMAGE[:-4])
+    struct.pack_into(fmt, body, off, *values)
+    return recrc(body)
+
+
+E1 = _EDGES_OFF + tf.EDGE_LEN                          # edge 1: (0, 1, room 1, 10000)
+
+
+@pytest.mark.parametrize(("fmt", "off", "values", "words"), [
+    ("<B", E1, (5,), "edge 1: bad door or room index"),             # a past the doors
+    ("<B", E1 + 1, (9,), "edge 1: bad door or room index"),         # b past the doors
+    ("<B", E1 + 1, (0,), "edge 1: bad door or room index"),         # a == b
+    ("<BB", E1, (1, 0), "edge 1: bad door or room index"),          # a > b
+    ("<B", E1 + 2, (4,), "edge 1: bad door or room index"),         # room past the rooms
+    ("<I", E1 + 4, (0,), "edge 1: bad door or room index or weight"),
+    ("<B", E1 + 2, (3,), "edge 1: doors 0 and 1 do not both open into room 3"),
+    ("<I", E1 + 4, (10001,), "not the door graph of the door records .first difference at "
+                             "edge 1"),
+    ("<BB", E1, (1, 4), "not the door graph"),                      # edge 3 twice, in range
+    ("<H", 28, (5,), "not the door graph"),                         # one edge missing
+    ("<H", tf.FILE_LEN + tf.ROOM_LEN + 16, (0,), "room 1: weight 0"),
+    ("<H", tf.FILE_LEN + tf.ROOM_LEN + 16, (641,), "not the door graph"),   # weight changed
+    ("<B", tf.FILE_LEN + tf.ROOM_LEN * 4 + 12, (4,), "door 0: bad room index"),
+    ("<BB", tf.FILE_LEN + tf.ROOM_LEN * 4 + 12, (1, 1), "door 0: bad room index"),
+    ("<i", tf.FILE_LEN + tf.ROOM_LEN * 4, (4001,), "not the door graph"),    # door moved
+])
+def test_bad_edge_and_room_records_are_refused_even_with_a_good_crc(
+        fmt: str, off: int, values: tuple[int, ...], words: str) -> None:
+    """Records a buggy or foreign writer could produce (the CRC is recomputed): the AGV must
+    not search a graph that is not the one of its own door records."""
+    with pytest.raises(ImageError, match=words):
+        Image(_patched(fmt, off, *values))
+
+
+def test_an_extra_edge_count_is_refused() -> None:
+    """One edge more in the header than written: the records after it shift, and the parser
+    refuses the image rather than read a table record as an edge."""
+    with pytest.raises(ImageError):
+        Image(_patched("<H", 28, 7))
+
+
+@pytest.mark.parametrize(("weight", "stored"), [(1 / 256, 1), (1.0, 256), (0.3, 77),
+                                                (255.99, 65533), (65535 / 256, 65535)])
+def test_room_weight_is_stored_as_q8(weight: float, stored: int) -> None:
+    fp = floorplan([room("r", 0, 0, 4, 4) | {"weight": weight}], [door("d", ["r"], 4, 2)])
+    assert Image(encode_image(fp, [], SPACING)).room_weights == [stored]
+
+
+@pytest.mark.parametrize("weight", [0.001, 256.0, 1e6])
+def test_a_room_weight_q8_cannot_hold_is_an_input_error(weight: float) -> None:
+    fp = floorplan([room("r", 0, 0, 4, 4), room("s", 4, 0, 4, 4) | {"weight": weight}],
+                   [door("d", ["r", "s"], 4, 2)])
+    with pytest.raises(InputError, match=r"rooms\[1\]\.weight.*steps of 1/256") as ei:
+        encode_image(fp, [], SPACING)
+    assert ei.value.source == "test.toml"
 
 
 # ----------------------------------------------------------------------------------------------
