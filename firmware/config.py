@@ -25,6 +25,11 @@ class Config:
         #                                 Q4 (15/16); 0 = no budget (A_N = 1)
         self.guard_mm = 300             # rho: radius to keep clear around an obstacle point
         self.arrive_mm = 20             # door reached within this distance of its segment [mm]
+        self.goal_mm = 20               # a goal point reached within this distance [mm]
+        self.approach_per_s = 2         # near a goal point: speed <= this * distance [1/s]
+        self.cross_mm = 40              # a doorway is crossed this far into the next room [mm]
+        self.cross_corr_bam = 2731      # heading correction toward a doorway's middle,
+        #                                 at most [1/65536 turn] (15 deg)
         self.max_charges = 64
         # the stick as protective field: a reading this close inside the front cone makes the
         # AGV back off straight until every reading there is beyond clear_mm (or back_max_mm)

@@ -19,13 +19,17 @@ except ImportError:
         return x
 
 _Q24_PER_BAM = const(256)
-_Q24_PER_RAD_PER_MM = const(2670)      # 2**24 / (2 pi) / 1000: [q24 turn] per [rad * 1000]
+_Q24_PER_RAD_PER_MM = const(2670)      # 2**24 / (2 pi) / 1000 = 2670.177: [q24 turn] per
+#                                        [rad * 1000]; the 0.177 is added as 181 / 1024
 _MAX_COUNTS = const(600)               # > 3 periods at full speed: larger jumps are faults
 
 
 def cdeg_to_bam(cdeg):
-    """0.01 deg -> BAM16 (|cdeg| <= 36000): 65536/36000 = 233/128 to 5e-5."""
-    return (cdeg * 233) >> 7
+    """0.01 deg -> BAM16 (|cdeg| <= 36000), rounded: 65536/36000 = 14913/8192 to 5e-6.
+
+    (Rounding matters: a floor here is a steady -0.0027 deg on the steering, which the
+    odometry turns into a heading drift of 0.3 deg per 40 m.)"""
+    return (cdeg * 14913 + 4096) >> 13
 
 
 def bam_to_cdeg(bam):
@@ -75,14 +79,15 @@ class Odometry:
             return
         ds = d * ENCODER_UM_PER_COUNT                       # front wheel [um], |ds| <= 60000
         delta = cdeg_to_bam(steer_cdeg)
-        ds_r = (ds * cos_q14(delta)) >> 14                  # rear axle travel [um]
-        t = (ds * sin_q14(delta)) >> 14                     # [um]
-        dth = _div_round(t * _Q24_PER_RAD_PER_MM, self.wheelbase_mm)   # [q24 turn]
+        ds_r = (ds * cos_q14(delta) + 8192) >> 14           # rear axle travel [um]
+        t = (ds * sin_q14(delta) + 8192) >> 14              # [um], rounded: no bias
+        # [q24 turn]: t / wheelbase [rad] * 2**24 / (2 pi), the constant to 1e-7
+        dth = _div_round(t * _Q24_PER_RAD_PER_MM + ((t * 181) >> 10), self.wheelbase_mm)
         th0 = self.th_q24 >> 8
         thm = (self.th_q24 + (dth >> 1)) >> 8
         th1 = (self.th_q24 + dth) >> 8
-        self.x_um += (ds_r * cos_q14(thm)) >> 14
-        self.y_um += (ds_r * sin_q14(thm)) >> 14
+        self.x_um += (ds_r * cos_q14(thm) + 8192) >> 14
+        self.y_um += (ds_r * sin_q14(thm) + 8192) >> 14
         # the centre rides offset ahead of the rear axle
         self.x_um += ((self.offset_mm * (cos_q14(th1) - cos_q14(th0))) * 1000) >> 14
         self.y_um += ((self.offset_mm * (sin_q14(th1) - sin_q14(th0))) * 1000) >> 14
@@ -102,8 +107,9 @@ class Control:
         self.speed_mm_s = 0
         self.steer_cdeg = 0
 
-    def steer_to(self, want_bam, heading_bam, nearest_mm):
-        """Steer toward the heading want_bam; slower when turning hard or near an obstacle."""
+    def steer_to(self, want_bam, heading_bam, nearest_mm, cap_mm_s=0):
+        """Steer toward the heading want_bam; slower when turning hard or near an obstacle,
+        and no faster than cap_mm_s when that is > 0 (but never below min_speed)."""
         e = wrap(want_bam - heading_bam)
         delta = (e * self.gain_q8) >> 8
         if delta > self.max_steer:
@@ -118,6 +124,8 @@ class Control:
             vo = (self.max_speed * (r if r > 0 else 0)) // span
             if vo < v:
                 v = vo
+        if cap_mm_s > 0 and v > cap_mm_s:
+            v = cap_mm_s
         if v < self.min_speed:
             v = self.min_speed
         self.speed_mm_s = v

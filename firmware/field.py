@@ -29,6 +29,7 @@ Nothing here allocates after ``__init__``; every intermediate stays below 2**30.
 
 from firmware.bfloat import Acc, Norm, norm14
 from firmware.fixmath import absmax, isqrt, nshift
+from firmware.goal import GoalField
 from firmware.kernel import green
 from firmware.roomtable import RoomTable
 
@@ -52,7 +53,9 @@ class Field:
     """
 
     def __init__(self, image, max_charges=64, guard_mm=300, kappa_q8=384, beta_q4=15):
-        self.tab = RoomTable(image)
+        self.rt = RoomTable(image)
+        self.tab = self.rt                          # the room field's source: rt or goal
+        self.goal = GoalField(image.spacing_um)
         self.max_charges = max_charges
         self.guard_mm = guard_mm
         self.kr = (kappa_q8 * guard_mm) >> 8        # kappa * rho [mm]
@@ -74,16 +77,49 @@ class Field:
         self.de = 0
         self.select(0)
 
-    def select(self, k):
-        """Use table k of the image (a (room, door) pair) and forget all charges."""
-        self.tab.select(k)
+    def select(self, k, keep=False):
+        """Use table k of the image (a (room, door) pair). The charges are forgotten, or with
+        ``keep`` (another door of the same room) kept and re-sized for the new field."""
+        self.rt.select(k)
+        self.tab = self.rt
         self.k = k
+        self._reset(keep)
+
+    def select_goal(self, ox_um, oy_um, len_mm, wid_mm, gx_um, gy_um, keep=False):
+        """Use the field of a goal point (firmware/goal.py) in the configuration rectangle at
+        (ox, oy) [um] of len x wid [mm]; the goal (gx, gy) [um] in the building frame."""
+        self.goal.set_goal(ox_um, oy_um, len_mm, wid_mm, gx_um, gy_um)
+        self.tab = self.goal
+        self.k = -1
+        self._reset(keep)
+
+    def _reset(self, keep):
         self.L2 = 16 * self.tab.len_mm              # twice the extents [1/8 mm]
         self.W2 = 16 * self.tab.wid_mm
-        self.n = 0
-        self.full = 0
         self.wm = 8192
         self.we = -13
+        if not keep:
+            self.n = 0
+            self.full = 0
+            return
+        # the same rectangle: positions stay; b = kappa rho |grad v(p)| of the new field
+        t = self.tab
+        for j in range(self.n):
+            x = t.ox_um + self.cx[j] * 125
+            y = t.oy_um + self.cy[j] * 125
+            if self._strength(x, y):
+                self.bm[j] = self.r1.m
+                self.be[j] = self.r1.e
+
+    def _strength(self, x_um, y_um):
+        """b = kappa rho |grad v(p)| at p -> r1 (m, e); False when the field is flat there."""
+        t = self.tab
+        t.grad(x_um, y_um)
+        s = nshift(absmax(t.gx, t.gy), 14)
+        gx = t.gx >> s
+        gy = t.gy >> s
+        norm14(self.r1, isqrt(gx * gx + gy * gy) * self.kr, t.ge + s)
+        return self.r1.m != 0
 
     # --- descent -----------------------------------------------------------------------
     def descent(self, x_um, y_um):
@@ -201,14 +237,9 @@ class Field:
         if self._covered(x_um, y_um, rx_um, ry_um):
             return 0
         # A_c = 2 pi kappa rho |grad v(p)|, i.e. b = kappa rho |grad v(p)| [rho in mm]
-        t.grad(x_um, y_um)
-        s = nshift(absmax(t.gx, t.gy), 14)
-        gx = t.gx >> s
-        gy = t.gy >> s
-        r1 = self.r1
-        norm14(r1, isqrt(gx * gx + gy * gy) * self.kr, t.ge + s)
-        if r1.m == 0:
+        if not self._strength(x_um, y_um):
             return 0
+        r1 = self.r1
         # position: the point, kept one cell inside (a charge on the boundary vanishes)
         cx = u // 125
         cy = w // 125

@@ -9,13 +9,44 @@ sensor frames, calls ``step()``; the frames to send are then ``tx_id[k], tx_buf[
 One control step:
   odometry from DRIVE_STATUS -> nearest IR reading -> maybe a charge (firmware/field.py)
   -> descent direction of F_N at the pose -> arrived? -> steering and speed -> MOTOR_CMD.
+
+An order is a door (``go_door``: leave this room through it) or a point (``go_to``: room and
+position in it). For a point the planner searches the door graph of the image on board
+(``shared.doorgraph.route``, the code ``bengala route`` runs) and drives leg by leg: in each
+room it follows that room's table for the next door; at the door it crosses the doorway along
+the door's normal (firmware/doorway.py) and, once inside the next room, takes up that room's
+field without stopping; in the goal's room it follows the goal point's field
+(firmware/goal.py) and stops within goal_mm of the point. A door the stick finds obstructed is
+marked blocked and the route is searched again without it (charges placed in the room are
+kept); with no way left the planner stops in STATE_UNREACHABLE.
+
+The route search and a re-plan allocate (lists of doors); they run when an order arrives and
+when a door is found blocked, never in an ordinary step.
 """
 
+from firmware.doorway import Doorway
 from firmware.drive import Control, Odometry
 from firmware.field import Field
-from firmware.fixmath import absmax, atan2_bam, nshift
+from firmware.fixmath import absmax, atan2_bam, isqrt, nshift
 from firmware.stick import Stick
 from shared import protocol as P
+from shared.doorgraph import route as find_route
+
+# what go_to / go_door answer (and why an order stopped: Planner.reason)
+OK = 0
+ERR_ROOM = 1            # no such room
+ERR_PLACE = 2           # the point is not in the room's configuration space
+ERR_UNREACHABLE = 3     # no way from here to there (or every way is blocked)
+ERR_TABLE = 4           # the image has no table for a (room, door) the route needs
+ERR_POSE = 5            # the AGV's position is in no room of the image
+ERR_DOOR = 6            # no such door, or not a door of the room the AGV is in
+REASONS = ("ok", "unknown room", "not in the room's configuration space", "unreachable",
+           "no table for that room and door", "the AGV is in no room", "not a door here")
+
+# what the AGV is doing inside DRIVING
+PH_ROOM = 0             # following a room's field toward the next door
+PH_CROSS = 1            # through a doorway, into the next room
+PH_GOAL = 2             # following the goal point's field
 
 
 class Planner:
@@ -49,26 +80,131 @@ class Planner:
         self.wy0 = 0
         self.wx1 = 0
         self.wy1 = 0
+        # the order
+        self.room = -1                    # the room the AGV is in (index), -1 unknown
+        self.legs = []                    # the doors still to cross, in order (indices)
+        self.leg = 0                      # the next one: legs[leg]
+        self.phase = PH_ROOM
+        self.goal_on = 0                  # 1: the order is a point, goal_* hold it
+        self.goal_room = -1
+        self.goal_x_um = 0                # building frame [um]
+        self.goal_y_um = 0
+        self.blocked = []                 # doors found obstructed during this order
+        self.replans = 0
+        self.reason = OK
+        self.door = Doorway(cfg)
 
     # --- orders ---------------------------------------------------------------------------
-    def set_pose(self, x_um, y_um, heading_bam):
+    def locate(self, x_um, y_um):
+        """The room (index) whose rectangle holds the point, deepest inside; -1 for none."""
+        best = -1
+        depth = -1
+        rooms = self.image.rooms
+        for k in range(len(rooms)):
+            rx, ry, rl, rw = rooms[k]
+            d = min(x_um - rx * 1000, (rx + rl) * 1000 - x_um, y_um - ry * 1000,
+                    (ry + rw) * 1000 - y_um)
+            if d >= 0 and d > depth:
+                depth = d
+                best = k
+        return best
+
+    def set_pose(self, x_um, y_um, heading_bam, room=-1):
+        """Where the AGV is (building frame [um], heading [BAM]); room -1: find it."""
         self.odo.set_pose(x_um, y_um, heading_bam)
+        self.room = room if room >= 0 else self.locate(x_um, y_um)
+
+    def _refuse(self, reason):
+        self.reason = reason
+        if self.state == P.STATE_DRIVING:
+            self.state = P.STATE_IDLE
+        return reason
 
     def go_door(self, room, door):
-        """Leave room (index) through door (index). :return: True when the tables have it."""
-        k = self.image.find(room, door)
-        if k < 0:
-            self.state = P.STATE_FAULT
-            return False
-        self.field.select(k)
-        rx, ry, rl, rw = self.image.rooms[room]
+        """Leave room (index) through door (index): cross it into the room beyond and stop
+        there, or stop at it when it leads outside. :return: True when accepted."""
+        self.room = room
+        self.goal_on = 0
+        self.blocked = []
+        self.legs = [door]
+        self.leg = 0
+        return self._start_leg(False) == OK
+
+    def go_to(self, room, x_mm, y_mm):
+        """Go to the point (x, y) [mm] of room (index), measured from the room's south-west
+        corner, by the best door sequence. :return: OK, or the ERR_* why it is refused (the
+        AGV then stays where it is)."""
+        rooms = self.image.rooms
+        if room < 0 or room >= len(rooms):
+            return self._refuse(ERR_ROOM)
+        rx, ry, rl, rw = rooms[room]
+        r = self.cfg.radius_mm
+        if x_mm < r or x_mm > rl - r or y_mm < r or y_mm > rw - r:
+            return self._refuse(ERR_PLACE)
+        if self.room < 0:
+            return self._refuse(ERR_POSE)
+        self.goal_on = 1
+        self.goal_room = room
+        self.goal_x_um = (rx + x_mm) * 1000
+        self.goal_y_um = (ry + y_mm) * 1000
+        self.blocked = []
+        self.replans = 0
+        e = self._plan()
+        if e != OK:
+            self.goal_on = 0
+            return self._refuse(e)
+        return self._start_leg(False)
+
+    def _plan(self):
+        """Search the door graph from the pose to the goal without the blocked doors."""
+        img = self.image
+        cost, doors = find_route(len(img.rooms), img.doors, img.edges, img.room_weights,
+                                 self.room, self.odo.x_um // 1000, self.odo.y_um // 1000,
+                                 self.goal_room, self.goal_x_um // 1000,
+                                 self.goal_y_um // 1000, self.blocked)
+        if cost is None:
+            return ERR_UNREACHABLE
+        self.legs = doors
+        self.leg = 0
+        return OK
+
+    def _start_leg(self, keep):
+        """Take up the field for the next door of the route, or for the goal."""
+        img = self.image
+        rx, ry, rl, rw = img.rooms[self.room]
+        if self.leg < len(self.legs):
+            d = self.legs[self.leg]
+            k = img.find(self.room, d)
+            if k < 0:
+                self.reason = ERR_TABLE if d < len(img.doors) else ERR_DOOR
+                self.state = P.STATE_FAULT
+                return self.reason
+            self.field.select(k, keep)
+            self.door.set(img, self.room, d)
+            self.phase = PH_ROOM
+        else:
+            r = self.cfg.radius_mm
+            self.field.select_goal((rx + r) * 1000, (ry + r) * 1000, rl - 2 * r, rw - 2 * r,
+                                   self.goal_x_um, self.goal_y_um, keep)
+            self.phase = PH_GOAL
         tol = self.cfg.wall_tol_mm
         self.wx0 = (rx + tol) * 1000
         self.wy0 = (ry + tol) * 1000
         self.wx1 = (rx + rl - tol) * 1000
         self.wy1 = (ry + rw - tol) * 1000
+        self.reason = OK
         self.state = P.STATE_DRIVING
-        return True
+        return OK
+
+    def _door_blocked(self):
+        """The stick found the next door obstructed: search again without it."""
+        self.blocked.append(self.door.door)
+        self.replans += 1
+        if not self.goal_on or self._plan() != OK:
+            self.reason = ERR_UNREACHABLE
+            self.state = P.STATE_UNREACHABLE
+            return
+        self._start_leg(True)
 
     # --- frames in ------------------------------------------------------------------------
     def on_frame(self, can_id, data):
@@ -106,6 +242,15 @@ class Planner:
             a = u
         return n <= tol and a >= t.door_lo - tol and a <= t.door_hi + tol
 
+    def _goal_mm(self, x_um, y_um):
+        """Distance from the goal point [mm] (< 2**15 within any room of the image)."""
+        dx = (x_um - self.goal_x_um) // 1000
+        dy = (y_um - self.goal_y_um) // 1000
+        m = absmax(dx, dy)
+        if m >= 16384:
+            return m
+        return isqrt(dx * dx + dy * dy)
+
     def _reflex(self, front_mm):
         """The protective field: back off from a reading too close in front."""
         c = self.cfg
@@ -129,7 +274,22 @@ class Planner:
         th = odo.heading()
         st = self.stick
         st.sense(x, y, th)
-        if self.state == P.STATE_DRIVING:
+        if self.state == P.STATE_DRIVING and self.phase != PH_GOAL:
+            dw = self.door
+            for i in range(st.n):
+                if st.range_mm[i] >= 0:
+                    dw.observe(st.gx_um[i], st.gy_um[i])
+            if dw.blocked():
+                self._door_blocked()
+        if self.state == P.STATE_DRIVING and self.phase == PH_CROSS:
+            if self.door.through(x, y):
+                self.room = self.door.to_room
+                self.leg += 1
+                if not self.goal_on and self.leg >= len(self.legs):
+                    self.state = P.STATE_ARRIVED
+                else:
+                    self._start_leg(False)
+        elif self.state == P.STATE_DRIVING:
             self.field.set_scale(x, y)
             if st.narrow:
                 # too narrow to pass: close the gap in the field, a charge in its middle
@@ -139,18 +299,30 @@ class Planner:
                 py = st.py_um
                 if px > self.wx0 and px < self.wx1 and py > self.wy0 and py < self.wy1:
                     self.charges_added += self.field.add_charge(px, py, x, y)
-            if self._arrived(x, y):
-                self.state = P.STATE_ARRIVED
+            if self.phase == PH_GOAL:
+                if self._goal_mm(x, y) <= self.cfg.goal_mm:
+                    self.state = P.STATE_ARRIVED
+            elif self._arrived(x, y):
+                if self.door.to_room < 0:
+                    self.state = P.STATE_ARRIVED          # a door to the outside: stop at it
+                else:
+                    self.phase = PH_CROSS
         if self.state == P.STATE_DRIVING:
-            f = self.field
-            f.descent(x, y)
-            s = nshift(absmax(f.dx, f.dy), 15)
-            self.want_bam = atan2_bam(f.dy >> s, f.dx >> s)
+            cap = 0
+            if self.phase == PH_CROSS:
+                self.want_bam = self.door.heading(x, y)
+            else:
+                f = self.field
+                f.descent(x, y)
+                s = nshift(absmax(f.dx, f.dy), 15)
+                self.want_bam = atan2_bam(f.dy >> s, f.dx >> s)
+                if self.phase == PH_GOAL:
+                    cap = self._goal_mm(x, y) * self.cfg.approach_per_s
             self._reflex(st.front_mm)
             if self.backing:
                 self.ctl.back(self.cfg.back_speed_mm_s)
             else:
-                self.ctl.steer_to(self.want_bam, th, st.nearest_mm)
+                self.ctl.steer_to(self.want_bam, th, st.nearest_mm, cap)
             mode = P.MODE_DRIVE
         else:
             self.ctl.stop()

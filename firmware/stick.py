@@ -29,7 +29,8 @@ class Stick:
         self.front_bam = cfg.front_bam                 # half-width of the protective cone
         self.front_mm = -1                             # nearest reading inside it [mm], -1 none
         self.gap_mm = cfg.gap_mm                       # narrower openings do not let it through
-        self.gx_um = [0] * self.n                      # each reading's obstacle point [um]
+        self.gx_um = [0] * self.n                      # each echo's obstacle point [um]
+        #                                                (valid where range_mm[i] >= 0)
         self.gy_um = [0] * self.n
         self.narrow = 0                                # 1: the way ahead is a too-narrow gap
         self.mx_um = 0                                 # the middle of that gap [um]
@@ -81,11 +82,10 @@ class Stick:
             a = self.alpha[i]
             if a <= fb and a >= -fb and (front < 0 or r < front):
                 front = r
-            if r <= self.reach_mm:
-                d = self.radius_mm + r                 # centre to obstacle point [mm]
-                a += heading_bam
-                self.gx_um[i] = x_um + ((d * cos_q14(a)) >> 14) * 1000
-                self.gy_um[i] = y_um + ((d * sin_q14(a)) >> 14) * 1000
+            d = self.radius_mm + r                     # centre to obstacle point [mm]
+            a += heading_bam
+            self.gx_um[i] = x_um + ((d * cos_q14(a)) >> 14) * 1000
+            self.gy_um[i] = y_um + ((d * sin_q14(a)) >> 14) * 1000
         self.front_mm = front
         self.nearest_mm = best
         self._gap()

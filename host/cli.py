@@ -184,6 +184,12 @@ def _text_table(header: Sequence[str], rows: Sequence[Sequence[object]], right: 
     return out
 
 
+def _warn(fp: Any) -> None:
+    """Print the floorplan's warnings (rooms no door reaches) to stderr."""
+    for w in fp.warnings:
+        print(f"bengala: warning: {w}", file=sys.stderr)
+
+
 def _plural(n: int, word: str) -> str:
     return f"{n} {word}" if n == 1 else f"{n} {word}s"
 
@@ -215,6 +221,7 @@ def _cmd_tables_build(a: argparse.Namespace) -> int:
     out = Path(a.output)
     _check_writable(out, "-o")
     fp = load_floorplan(a.floorplan)
+    _warn(fp)
     t0 = time.perf_counter()
     built = T.build_tables(fp, a.spacing, a.terms, progress=_progress("tables", "table"))
     image = T.encode_image(fp, built, a.spacing)
@@ -321,8 +328,10 @@ def _cmd_tables_show(a: argparse.Namespace) -> int:
 
 #: The keys of ``--json``, per order and overall, with the type each is written as.
 ORDER_KEYS: dict[str, type] = {
-    "door": str, "outcome": str, "reached": bool, "time_s": float, "path_length_m": float,
-    "collisions": int, "min_clearance_m": float, "charges": int,
+    "order": str, "door": str, "room": str, "x": float, "y": float,
+    "outcome": str, "reached": bool, "time_s": float, "path_length_m": float,
+    "collisions": int, "min_clearance_m": float, "charges": int, "final_error_m": float,
+    "rooms": list, "blocked": list, "replans": int,
 }
 RUN_KEYS: dict[str, type] = {"reached_all": bool, "collisions": int}
 
@@ -334,6 +343,8 @@ def _json_value(value: Any, kind: type) -> Any:
     if kind is float:
         f = float(value)
         return f if math.isfinite(f) else None
+    if kind is list:
+        return [str(v) for v in value]
     return kind(value)
 
 
@@ -369,6 +380,7 @@ def _cmd_sim(a: argparse.Namespace) -> int:
             raise UsageError(f"{plot_path}: --plot: unknown image format "
                              f"{plot_path.suffix or '(no suffix)'} (use .png, .svg or .pdf)")
     scn = load_scenario(a.scenario)
+    _warn(scn.floorplan)
 
     from tqdm import tqdm  # type: ignore[import-untyped]
 
@@ -383,15 +395,23 @@ def _cmd_sim(a: argparse.Namespace) -> int:
     report = run_report(result)
 
     print(f"scenario {scn.source}: floorplan {scn.floorplan.source}, start in "
-          f'"{scn.start.room}" at ({scn.start.x:.2f}, {scn.start.y:.2f}), '
-          f"{_plural(len(scn.orders), 'order')}, {_plural(len(scn.obstacles), 'unknown obstacle')}")
+          f'"{scn.start.room}" at ({scn.start.x:.2f}, {scn.start.y:.2f}) from its south-west '
+          f"corner, {_plural(len(scn.orders), 'order')}, "
+          f"{_plural(len(scn.obstacles), 'unknown obstacle')}")
     rows = []
     for k, o in enumerate(report["orders"]):
         clr = o["min_clearance_m"]
-        rows.append((k, o["door"], o["outcome"], f"{o['time_s']:.2f}", f"{o['path_length_m']:.2f}",
-                     o["collisions"], "-" if clr is None else f"{clr:.3f}", o["charges"]))
-    for line in _text_table(("#", "door", "outcome", "time [s]", "path [m]", "collisions",
-                             "min clearance [m]", "charges"), rows, right="r  rrrrr"):
+        err = o["final_error_m"]
+        via = " > ".join(o["rooms"])
+        if o["blocked"]:
+            via += " (blocked: " + ", ".join(o["blocked"]) + ")"
+        rows.append((k, o["order"], o["outcome"], f"{o['time_s']:.2f}",
+                     f"{o['path_length_m']:.2f}", o["collisions"],
+                     "-" if clr is None else f"{clr:.3f}", o["charges"],
+                     "-" if err is None else f"{err:.3f}", via))
+    for line in _text_table(("#", "order", "outcome", "time [s]", "path [m]", "collisions",
+                             "min clearance [m]", "charges", "final error [m]", "rooms"),
+                            rows, right="r  rrrrrr "):
         print(line)
     n_ok = sum(o["reached"] for o in report["orders"])
     total_t = sum(o["time_s"] for o in report["orders"])
@@ -453,6 +473,7 @@ def _cmd_route(a: argparse.Namespace) -> int:
     if plot_path:
         _check_writable(plot_path, "--plot")
     fp = load_floorplan(a.floorplan)
+    _warn(fp)
     blocked = frozenset(a.block or ())
     for d in blocked:
         try:
@@ -488,6 +509,7 @@ def _cmd_plot_field(a: argparse.Namespace) -> int:
 
     _check_build_options(a)
     fp = load_floorplan(a.floorplan)
+    _warn(fp)
     src = fp.source
     rooms = [r.id for r in fp.rooms]
     doors = [d.id for d in fp.doors]

@@ -129,9 +129,32 @@ def plot_run(scn, result, world, path: str, title: str = "") -> None:
         hit = clr < 0
         if hit.any():
             ax.plot(tr[hit, 1], tr[hit, 2], ".", color="red", ms=3, label="in contact")
+    blocked = {d for o in result.orders for d in o.blocked}
+    many = len(fp.rooms) > 1
     for d in fp.doors:
         ax.plot(d.x, d.y, "s", color="tab:green", ms=5)
-    summary = ", ".join(f"{o.door}: {o.outcome}" for o in result.orders)
+        if many:
+            ax.annotate(d.id, (d.x, d.y), fontsize=6, xytext=(3, 3), textcoords="offset points",
+                        color="tab:green")
+        if d.id in blocked:
+            ax.plot(d.x, d.y, "x", color="red", ms=11, mew=2.5)
+    if blocked:
+        ax.plot([], [], "x", color="red", ms=8, mew=2, label="door found blocked")
+    if many:
+        for room in fp.rooms:
+            ax.text(room.x + 0.08, room.y + room.width - 0.08, room.id, ha="left", va="top",
+                    fontsize=7, color="0.45")
+    goals = [(k, o) for k, o in enumerate(result.orders) if o.room is not None]
+    for k, o in goals:
+        gx, gy = fp.to_building(o.room, o.x, o.y)
+        ax.plot(gx, gy, "*", color="tab:red" if o.reached else "0.4", ms=12, zorder=6,
+                label="goal" if k == goals[0][0] else None)
+        ax.annotate(f"G{k + 1}", (gx, gy), fontsize=7, xytext=(5, -9),
+                    textcoords="offset points")
+    summary = ", ".join(f"{o.order}: {o.outcome}" for o in result.orders)
+    if len(summary) > 150:
+        n_ok = sum(o.reached for o in result.orders)
+        summary = f"{n_ok} of {len(result.orders)} orders reached"
     coll = result.collisions
     ax.set_title(title or f"{scn.source}\n{summary}; collisions {coll}", fontsize=9)
     ax.set_aspect("equal")

@@ -80,7 +80,8 @@ STATE_IDLE = const(0)
 STATE_DRIVING = const(1)
 STATE_ARRIVED = const(2)
 STATE_FAULT = const(3)
-STATE_NAMES = ("idle", "driving", "arrived", "fault")
+STATE_UNREACHABLE = const(4)        # the order's goal has no way left (doors blocked)
+STATE_NAMES = ("idle", "driving", "arrived", "fault", "unreachable")
 
 
 # --- little-endian field helpers (no allocation) -------------------------------------------

@@ -17,12 +17,12 @@ import can
 import numpy as np
 
 from firmware.hal_cpython import CanHal
-from firmware.planner import Planner
+from firmware.planner import OK, REASONS, Planner
 from host.tables import build_image
 from shared import protocol as P
 from shared.tableformat import Image
 from sim.nodes import DriveNode, IrNode, firmware_config
-from sim.scenario import Circle, Scenario
+from sim.scenario import Circle, DoorOrder, Scenario
 from sim.vehicle import Body
 from sim.world import World, room_walls
 
@@ -31,21 +31,43 @@ STALL_WINDOW_S = 20.0     # no 5 cm of progress in this long: stalled
 STALL_MOVE_M = 0.05
 
 
+SETTLE_S = 3.0            # after the planner stops, the body may coast this long at most
+GOAL_TOL_M = 0.05         # a point order is reached when the true centre stops this close
+
+
 @dataclass
 class OrderResult:
-    door: str
+    order: str                       # 'door d1' or 'office3 (2.00, 1.50)'
+    door: str | None = None          # a door order's door
+    room: str | None = None          # a point order's room and point (room-local [m])
+    x: float | None = None
+    y: float | None = None
     reached: bool = False
     time_s: float = 0.0
     path_length_m: float = 0.0
     collisions: int = 0
     min_clearance_m: float = math.inf
-    charges: int = 0
-    outcome: str = "not started"     # reached | timeout | stalled | fault | not started
+    charges: int = 0                 # charges placed during this order, in all rooms
+    final_error_m: float | None = None   # point orders: true centre to the point at the end
+    rooms: list[str] = field(default_factory=list)      # the rooms driven through, in order
+    blocked: list[str] = field(default_factory=list)    # doors found obstructed
+    replans: int = 0
+    outcome: str = "not started"
+    #  reached | missed | unreachable | rejected: <why> | timeout | stalled | fault | not started
 
     def as_dict(self) -> dict:
         d = dict(self.__dict__)
         d["min_clearance_m"] = None if math.isinf(self.min_clearance_m) else self.min_clearance_m
+        d["rooms"] = list(self.rooms)
+        d["blocked"] = list(self.blocked)
         return d
+
+
+def _order_result(order) -> OrderResult:
+    if isinstance(order, DoorOrder):
+        return OrderResult(f"door {order.door}", door=order.door)
+    return OrderResult(f"{order.room} ({order.x:.2f}, {order.y:.2f})", room=order.room,
+                       x=order.x, y=order.y)
 
 
 @dataclass
@@ -112,7 +134,8 @@ def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=
         tune(cfg)
     planner = Planner(img, cfg)
     world = make_world(scn)
-    body = Body(scn.start.x, scn.start.y, math.radians(scn.start.heading_deg),
+    sx, sy = scn.start.building(fp)
+    body = Body(sx, sy, math.radians(scn.start.heading_deg),
                 wheelbase=agv.wheelbase, offset=agv.wheelbase / 2)
     rng = np.random.default_rng(scn.sim.seed)
     channel = "bengala-" + uuid.uuid4().hex
@@ -123,29 +146,39 @@ def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=
     drive = DriveNode(drive_bus, body, agv)
     ir = IrNode(ir_bus, body, world, agv, scn.sim.sensor_noise_m, rng)
     hal = CanHal(fw_bus, planner)
-    planner.set_pose(round(body.x * 1e6), round(body.y * 1e6),
-                     round(body.heading / (2 * math.pi) * 65536))
     room_index = {r.id: k for k, r in enumerate(fp.rooms)}
     door_index = {d.id: k for k, d in enumerate(fp.doors)}
+    planner.set_pose(round(body.x * 1e6), round(body.y * 1e6),
+                     round(body.heading / (2 * math.pi) * 65536), room_index[scn.start.room])
     dt = agv.period_s
     t = 0.0
     steps = 0
     frames = 0
     traj = [(0.0, body.x, body.y, body.heading)]
     est = [(body.x, body.y, body.heading)]
-    results = [OrderResult(o.door) for o in scn.orders]
+    results = [_order_result(o) for o in scn.orders]
     charges: list[tuple[str, float, float, float]] = []
-    room = scn.start.room
     sync = bytearray(1)
+    done = (P.STATE_ARRIVED, P.STATE_UNREACHABLE, P.STATE_FAULT)
     try:
         for res, order in zip(results, scn.orders):
-            if not planner.go_door(room_index[room], door_index[order.door]):
-                res.outcome = "fault"
+            res.rooms.append(fp.rooms[planner.room].id)
+            if isinstance(order, DoorOrder):
+                accepted = planner.go_door(planner.room, door_index[order.door])
+                code = OK if accepted else planner.reason
+            else:
+                code = planner.go_to(room_index[order.room], round(order.x * 1000),
+                                     round(order.y * 1000))
+            if code != OK:
+                res.outcome = ("fault" if planner.state == P.STATE_FAULT
+                               else "rejected: " + REASONS[code])
                 break
             t_start = t
             in_collision = False
             last_x, last_y = body.x, body.y
             anchor = (t, body.x, body.y)
+            added = planner.charges_added
+            settle = 0
             while True:
                 if t >= scn.sim.time_limit_s:
                     res.outcome = "timeout"
@@ -177,33 +210,48 @@ def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=
                 traj.append((t, body.x, body.y, body.heading))
                 o = planner.odo
                 est.append((o.x_um * 1e-6, o.y_um * 1e-6, o.heading() * 2 * math.pi / 65536))
+                if planner.charges_added > added:          # a new charge: where, how strong
+                    f = planner.field
+                    j = f.n - 1
+                    ox, oy = f.tab.ox_um * 1e-6, f.tab.oy_um * 1e-6
+                    charges.append((fp.rooms[planner.room].id, ox + f.cx[j] / 8000,
+                                    oy + f.cy[j] / 8000, f.bm[j] * 2.0 ** f.be[j]))
+                    added = planner.charges_added
+                    res.charges += 1
+                if fp.rooms[planner.room].id != res.rooms[-1]:
+                    res.rooms.append(fp.rooms[planner.room].id)
                 if progress and steps % round(1 / dt) == 0:
                     progress(t)
-                if planner.state == P.STATE_ARRIVED:
-                    dist, within = _door_distance(fp, order.door, room, body.x, body.y)
-                    res.reached = within and dist <= agv.radius + DOOR_REACH_TOL
-                    res.outcome = "reached" if res.reached else "missed"
-                    break
+                if planner.state in done:
+                    settle += 1                 # stopped: let the body come to rest
+                    if drive.act.speed == 0.0 or settle * dt > SETTLE_S:
+                        break
+                    continue
                 if math.hypot(body.x - anchor[1], body.y - anchor[2]) > STALL_MOVE_M:
                     anchor = (t, body.x, body.y)
                 elif t - anchor[0] > STALL_WINDOW_S:
                     res.outcome = "stalled"
                     break
             res.time_s = t - t_start
-            f = planner.field
-            res.charges = f.n
-            tab = img.tables[f.k]
-            for j in range(f.n):
-                charges.append((room, tab.ox_mm / 1000 + f.cx[j] / 8000,
-                                tab.oy_mm / 1000 + f.cy[j] / 8000,
-                                f.bm[j] * 2.0 ** f.be[j]))   # b = 0: inactive
+            res.blocked = [fp.doors[d].id for d in planner.blocked]
+            res.replans = planner.replans
+            if planner.state == P.STATE_ARRIVED:
+                if isinstance(order, DoorOrder):
+                    here = fp.rooms[planner.room].id
+                    side = res.rooms[-2] if len(res.rooms) > 1 else here
+                    dist, within = _door_distance(fp, order.door, side, body.x, body.y)
+                    res.reached = within and dist <= agv.radius + DOOR_REACH_TOL
+                else:
+                    gx, gy = order.building(fp)
+                    res.final_error_m = math.hypot(body.x - gx, body.y - gy)
+                    res.reached = res.final_error_m <= GOAL_TOL_M
+                res.outcome = "reached" if res.reached else "missed"
+            elif planner.state == P.STATE_UNREACHABLE:
+                res.outcome = "unreachable"
+            elif planner.state == P.STATE_FAULT:
+                res.outcome = "fault"
             if not res.reached:
                 break
-            door = fp.door(order.door)
-            others = [r for r in door.rooms if r != room]
-            if not others:
-                break
-            room = others[0]
     finally:
         for b in buses:
             b.shutdown()

@@ -19,6 +19,7 @@ import pytest
 from host.cli import main
 from host.floorplan import load_floorplan
 from host.tables import build_image
+from shared import tableformat as tf
 from shared.tableformat import Image
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -74,7 +75,7 @@ def test_tables_show_describes_the_image(lab_image: Path,
     img = Image(lab_image.read_bytes())
     (t,) = img.tables
     assert f"{lab_image.stat().st_size} bytes" in text
-    assert "format version 1" in text
+    assert f"format version {tf.VERSION}" in text
     assert "AGV radius 0.250 m" in text
     assert "lab" in text and "d1" in text and "(outside)" in text
     assert "10.000 x 6.000" in text
@@ -176,9 +177,12 @@ def test_sim_runs_the_example_and_writes_json_and_plot(
     assert type(report["collisions"]) is int
     assert len(report["orders"]) == 1
     (order,) = report["orders"]
-    assert set(order) == {"door", "outcome", "reached", "time_s", "path_length_m",
-                          "collisions", "min_clearance_m", "charges"}
-    assert order["door"] == "d1"
+    assert set(order) == {"order", "door", "room", "x", "y", "outcome", "reached", "time_s",
+                          "path_length_m", "collisions", "min_clearance_m", "charges",
+                          "final_error_m", "rooms", "blocked", "replans"}
+    assert order["door"] == "d1" and order["order"] == "door d1"
+    assert order["room"] is None and order["final_error_m"] is None   # a door order
+    assert order["rooms"] == ["lab"] and order["blocked"] == []
     assert type(order["reached"]) is bool
     assert type(order["collisions"]) is int and type(order["charges"]) is int
     for key in ("time_s", "path_length_m", "min_clearance_m"):
