@@ -22,6 +22,12 @@ demo: setup
 	$(BIN)/bengala tables show $(OUT)/lab.tables
 	$(BIN)/bengala plot field examples/lab.toml --room lab --door d1 -o $(OUT)
 	$(BIN)/bengala sim examples/lab-obstacles.toml --json $(OUT)/run.json --plot $(OUT)/run.png
+	$(BIN)/bengala tables build examples/office.toml -o $(OUT)/office.tables
+	$(BIN)/bengala route examples/office.toml --from lab:1.0,3.0 --to office3:2.0,1.5 \
+		--plot $(OUT)/office-route.png
+	$(BIN)/bengala sim examples/office-delivery.toml --json $(OUT)/office-run.json \
+		--plot $(OUT)/office-run.png
+	$(BIN)/bengala sim examples/office-blocked.toml --plot $(OUT)/office-blocked.png
 	@echo "figures and results are in $(OUT)/"
 
 test: setup

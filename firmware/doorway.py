@@ -48,10 +48,18 @@ class Doorway:
         """Door index ``door`` as seen from room index ``room`` (which it must belong to)."""
         x, y, w, ra, rb = image.doors[door]
         rx, ry, rl, rw = image.rooms[room]
-        # the wall the centre lies on (mm rounding may leave it a millimetre off)
+        # the wall the centre lies on (mm rounding may leave it a millimetre off); no tuple
+        # is built: a hand-over calls this inside a control step
         best = -1
-        for side, d in ((SIDE_E, x - rx - rl), (SIDE_W, x - rx), (SIDE_N, y - ry - rw),
-                        (SIDE_S, y - ry)):
+        for side in range(4):
+            if side == SIDE_E:
+                d = x - rx - rl
+            elif side == SIDE_W:
+                d = x - rx
+            elif side == SIDE_N:
+                d = y - ry - rw
+            else:
+                d = y - ry
             d = -d if d < 0 else d
             if best < 0 or d < best:
                 best = d

@@ -8,13 +8,14 @@ line, fields separated by one space, integers in decimal unless said otherwise:
 
     # any comment
     cfg NAME VALUE             an attribute of firmware.config.Config (every one is listed)
-    pose X_UM Y_UM HEADING     the start pose: [um], [um], [1/65536 turn]
-    order ROOM DOOR            go_door(room index, door index)
+    pose X_UM Y_UM HEADING ROOM  the start pose: [um], [um], [1/65536 turn], room index
+    order ROOM DOOR            go_door(room index, door index), or
+    goto ROOM X_MM Y_MM        go_to(room index, x, y [mm] from the room's south-west corner)
     STEP ID DATA               a frame the planner received in control period STEP:
                                ID in hex, DATA in hex ("-" for no bytes)
     sent STEP ID DATA          a frame the planner sent during the recording (ignored here)
 
-The cfg, pose and order lines come first; frame lines are in arrival order and STEP never
+The cfg, pose and order (or goto) lines come first; frame lines are in arrival order and STEP never
 decreases. For every period the replay feeds that period's frames to ``planner.on_frame`` and
 then, when ``planner.ready()``, calls ``planner.step()`` and prints each frame of the outbox
 as ``STEP ID DATA`` in the same format (tests/firmware/recording.py writes these files).
@@ -37,7 +38,7 @@ class Reader:
 
     def __init__(self, path):
         self.cfg = Config()
-        self.pose = (0, 0, 0)
+        self.pose = (0, 0, 0, -1)
         self.order = (0, 0)
         self.f = open(path)
         self.p = None               # the first frame line not yet handed out, split
@@ -49,9 +50,11 @@ class Reader:
             if key == "cfg":
                 setattr(self.cfg, p[1], int(p[2]))
             elif key == "pose":
-                self.pose = (int(p[1]), int(p[2]), int(p[3]))
+                self.pose = (int(p[1]), int(p[2]), int(p[3]), int(p[4]))
             elif key == "order":
                 self.order = (int(p[1]), int(p[2]))
+            elif key == "goto":
+                self.order = (int(p[1]), int(p[2]), int(p[3]))
             else:
                 self.p = p
                 break
@@ -77,12 +80,19 @@ class Reader:
         return step, frames
 
 
+def start_order(planner, order):
+    """go_door(room, door) or go_to(room, x_mm, y_mm). :return: True when accepted."""
+    if len(order) == 2:
+        return planner.go_door(order[0], order[1])
+    return planner.go_to(order[0], order[1], order[2]) == 0
+
+
 def build(rec, image_bytes):
     """The planner of a recording, posed and given its order."""
     planner = Planner(Image(image_bytes), rec.cfg)
-    planner.set_pose(rec.pose[0], rec.pose[1], rec.pose[2])
-    if not planner.go_door(rec.order[0], rec.order[1]):
-        raise ValueError("no table for room %d, door %d" % rec.order)
+    planner.set_pose(rec.pose[0], rec.pose[1], rec.pose[2], rec.pose[3])
+    if not start_order(planner, rec.order):
+        raise ValueError("order refused (reason %d)" % planner.reason)
     return planner
 
 

@@ -27,7 +27,8 @@ from shared import protocol as P
 from shared.tableformat import Image
 from sim.nodes import DriveNode, IrNode, firmware_config
 from sim.runner import make_world
-from sim.scenario import load_scenario
+from sim.scenario import DoorOrder, load_scenario
+from tests.firmware.mp_replay import start_order
 from sim.vehicle import Body
 
 Frame = tuple[int, bytes]
@@ -42,8 +43,8 @@ def frame_line(step: int, can_id: int, data: bytes) -> str:
 class Recording:
     image: bytes
     config: dict[str, int]
-    pose: tuple[int, int, int]                  # x [um], y [um], heading [BAM16]
-    order: tuple[int, int]                      # room index, door index
+    pose: tuple[int, int, int, int]             # x [um], y [um], heading [BAM16], room
+    order: tuple[int, ...]                      # (room, door) or (room, x_mm, y_mm): a point
     inputs: list[list[Frame]] = field(default_factory=list)    # per period, in arrival order
     outputs: list[list[Frame]] = field(default_factory=list)   # per period, what it sent
     charges: list[int] = field(default_factory=list)          # planner.field.n after it
@@ -52,8 +53,11 @@ class Recording:
     def write(self, path: str | Path) -> None:
         lines = ["# bengala planner recording, see tests/firmware/mp_replay.py"]
         lines += ["cfg %s %d" % kv for kv in sorted(self.config.items())]
-        lines.append("pose %d %d %d" % self.pose)
-        lines.append("order %d %d" % self.order)
+        lines.append("pose %d %d %d %d" % self.pose)
+        if len(self.order) == 2:
+            lines.append("order %d %d" % self.order)
+        else:
+            lines.append("goto %d %d %d" % self.order)
         for k, (ins, outs) in enumerate(zip(self.inputs, self.outputs, strict=True)):
             lines += [frame_line(k, i, d) for i, d in ins]
             lines += ["sent " + frame_line(k, i, d) for i, d in outs]
@@ -65,7 +69,8 @@ class Recording:
 
 
 def record(scenario_path: str | Path, periods: int = 600) -> Recording:
-    """Run the scenario's first order for up to ``periods`` control periods (or to arrival)."""
+    """Run the scenario's first order (a door or a point) for up to ``periods`` control
+    periods, or until the planner stops."""
     scn = load_scenario(scenario_path)
     fp = scn.floorplan
     agv = fp.agv
@@ -78,16 +83,23 @@ def record(scenario_path: str | Path, periods: int = 600) -> Recording:
         if type(value) is not int:
             raise TypeError("Config.%s = %r: a recording holds integers only" % (name, value))
         config[name] = value
-    body = Body(scn.start.x, scn.start.y, math.radians(scn.start.heading_deg),
+    sx, sy = scn.start.building(fp)
+    body = Body(sx, sy, math.radians(scn.start.heading_deg),
                 wheelbase=agv.wheelbase, offset=agv.wheelbase / 2)
+    rooms = [r.id for r in fp.rooms]
+    room = rooms.index(scn.start.room)
     pose = (round(body.x * 1e6), round(body.y * 1e6),
-            round(body.heading / (2 * math.pi) * 65536))
-    room = [r.id for r in fp.rooms].index(scn.start.room)
-    door = [d.id for d in fp.doors].index(scn.orders[0].door)
-    rec = Recording(image, config, pose, (room, door))
+            round(body.heading / (2 * math.pi) * 65536), room)
+    o = scn.orders[0]
+    order: tuple[int, ...]
+    if isinstance(o, DoorOrder):
+        order = (room, [d.id for d in fp.doors].index(o.door))
+    else:
+        order = (rooms.index(o.room), round(o.x * 1000), round(o.y * 1000))
+    rec = Recording(image, config, pose, order)
     planner.set_pose(*pose)
-    if not planner.go_door(room, door):
-        raise ValueError("no table for room %d, door %d" % (room, door))
+    if not start_order(planner, order):
+        raise ValueError("order %r refused (%s)" % (order, planner.reason))
 
     channel = "bengala-rec-" + uuid.uuid4().hex
     buses = [can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
@@ -119,7 +131,7 @@ def record(scenario_path: str | Path, periods: int = 600) -> Recording:
             rec.outputs.append(outs)
             rec.charges.append(planner.field.n)
             rec.hits.append(planner.stick.hit)
-            if planner.state == P.STATE_ARRIVED:
+            if planner.state in (P.STATE_ARRIVED, P.STATE_UNREACHABLE, P.STATE_FAULT):
                 break
     finally:
         for b in buses:

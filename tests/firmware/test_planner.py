@@ -6,9 +6,10 @@ import math
 import pytest
 
 from firmware.config import Config
-from firmware.planner import Planner
+from firmware.planner import (ERR_PLACE, ERR_POSE, ERR_ROOM, ERR_UNREACHABLE, OK, PH_GOAL,
+                              PH_ROOM, Planner)
 from firmware.stick import Stick
-from host.floorplan import parse_floorplan
+from host.floorplan import load_floorplan, parse_floorplan
 from host.tables import build_image
 from shared import protocol as P
 from shared.tableformat import Image
@@ -106,3 +107,91 @@ def test_stick_points_lie_on_each_sensors_ray():
     ang = math.atan2(st.py_um, st.px_um) * 65536 / (2 * math.pi)
     assert abs(ang - (heading + st.alpha[0])) < 30        # the first of the equal readings
     assert abs(math.hypot(st.px_um, st.py_um) - 450_000) < 2_000
+
+
+# --- orders to a point across rooms (the loop floorplan: a -ab- b -bc- c, and a hall h) -----
+
+LOOP = Image(build_image(load_floorplan("tests/host/loop.toml")))
+ROOMS = LOOP.room_names
+DOORS = LOOP.door_names
+
+
+def _loop_planner(x_um, y_um, heading=0):
+    p = Planner(LOOP, Config())
+    p.set_pose(x_um, y_um, heading)
+    return p
+
+
+def test_a_point_order_is_routed_on_board_over_the_door_graph():
+    p = _loop_planner(1_000_000, 2_000_000)               # in room a
+    assert p.room == ROOMS.index("a")
+    assert p.go_to(ROOMS.index("c"), 2000, 2000) == OK    # the middle of c
+    assert [DOORS[d] for d in p.legs] == ["ab", "bc"]
+    assert p.state == P.STATE_DRIVING and p.phase == PH_ROOM
+    assert p.door.to_room == ROOMS.index("b")
+    _frames(p, 0, [])
+    p.step()
+    speed, steer, mode, _ = _motor(p)
+    assert mode == P.MODE_DRIVE and speed > 0 and abs(steer) < 500   # door ab is ahead (east)
+
+
+@pytest.mark.parametrize("room, x, y, why", [
+    (9, 1000, 1000, ERR_ROOM),                 # no room 9
+    (2, 100, 2000, ERR_PLACE),                 # 0.10 m from c's west wall: the AGV is 0.25
+    (2, 2000, 3800, ERR_PLACE),                # 0.20 m from c's north wall
+])
+def test_a_point_the_agv_cannot_stand_on_is_refused_before_it_moves(room, x, y, why):
+    p = _loop_planner(1_000_000, 2_000_000)
+    assert p.go_to(room, x, y) == why and p.reason == why
+    assert p.state == P.STATE_IDLE
+    _frames(p, 0, [])
+    p.step()
+    assert _motor(p)[0] == 0 and _motor(p)[2] == P.MODE_STOP
+
+
+def test_a_pose_outside_every_room_refuses_point_orders():
+    p = _loop_planner(-5_000_000, 2_000_000)
+    assert p.room == -1
+    assert p.go_to(ROOMS.index("c"), 2000, 2000) == ERR_POSE
+
+
+def test_at_the_door_it_crosses_into_the_next_room_without_stopping():
+    p = _loop_planner(3_700_000, 2_000_000, 0)            # a, 5 cm short of door ab's segment
+    assert p.go_to(ROOMS.index("b"), 2000, 2000) == OK
+    speeds = []
+    x = 3_700_000
+    while p.room == ROOMS.index("a") and x < 5_000_000:
+        p.set_pose(x, 2_000_000, 0, p.room)
+        _frames(p, 0, [])
+        p.step()
+        speeds.append(_motor(p)[0])
+        x += 10_000                                       # 1 cm a period
+    assert p.room == ROOMS.index("b")                     # handed over
+    assert x >= 4_000_000 + 250_000 + 40_000              # once 4 cm inside b's space
+    assert p.phase == PH_GOAL and p.state == P.STATE_DRIVING
+    assert min(speeds) > 0                                # never stopped in the doorway
+
+
+def test_a_door_found_obstructed_is_blocked_and_the_route_searched_again():
+    p = _loop_planner(3_000_000, 2_000_000, 0)            # a, facing door ab (x = 4 m)
+    assert p.go_to(ROOMS.index("b"), 2000, 2000) == OK
+    assert [DOORS[d] for d in p.legs] == ["ab"]
+    # the centre sensor sees a box in the doorway: 0.75 m ahead = 1.0 m from the centre
+    _frames(p, 0, [None, None, None, 750])
+    p.step()
+    assert [DOORS[d] for d in p.blocked] == ["ab"] and p.replans == 1
+    assert [DOORS[d] for d in p.legs] == ["ah", "ch", "bc"]     # the long way round
+    assert p.state == P.STATE_DRIVING
+
+
+def test_with_every_way_blocked_the_order_is_unreachable_and_the_agv_stops():
+    p = _loop_planner(1_000_000, 4_600_000, 16384)        # in the hall, facing north
+    assert p.room == ROOMS.index("h")
+    assert p.go_to(ROOMS.index("a"), 2000, 2000) == OK
+    assert [DOORS[d] for d in p.legs] == ["ah"]
+    p.blocked.append(DOORS.index("ch"))                   # found blocked earlier
+    p.set_pose(1_000_000, 4_600_000, -16384, p.room)      # facing door ah (south, y = 4 m)
+    _frames(p, 0, [None, None, None, 200])                # something in the doorway
+    p.step()
+    assert p.state == P.STATE_UNREACHABLE and p.reason == ERR_UNREACHABLE
+    assert _motor(p)[0] == 0 and _motor(p)[2] == P.MODE_STOP
