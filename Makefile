@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 OUT     ?= out
 
-.PHONY: setup demo test test-thorough bench clean
+.PHONY: setup demo test test-thorough bench bench-building clean
 
 setup: $(STAMP)
 
@@ -39,7 +39,12 @@ test-thorough: setup
 bench: setup
 	$(BIN)/python scripts/bench_fixed_point.py
 	$(BIN)/python scripts/bench_one_room.py --scenarios 100 --seed 1
+	$(BIN)/python scripts/bench_building.py --scenarios 20 --seed 1 --failures $(OUT)/bench-building
 	PATH=$(CURDIR)/$(BIN):$$PATH $(BIN)/python scripts/bench_step_cost.py
+
+bench-building: setup
+	mkdir -p $(OUT)
+	$(BIN)/python scripts/bench_building.py --scenarios 50 --seed 1 --json $(OUT)/bench-building.json --failures $(OUT)/bench-building
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .hypothesis
