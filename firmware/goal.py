@@ -32,8 +32,9 @@ Along the rectangle's long axis u (length L; short axis w, width W; goal (xi, et
   L/4 away at least, and all the images beyond are the far series evaluated at the point's
   mirror image 2L - u, with the c of the near wall: G = G_half(u) - F(2L - u), 0 on both.
 
-The method of images with one ring (firmware/kernel.py) is ~10 % off at W/2 from the goal in
-a corridor and its residue points into the walls: it is not used here.
+The method of images with one ring (firmware/kernel.py) is not used: in a 29.5 x 1.5 m corridor
+it is 6 % off in value at W/20 from the goal and 36 % at W/2, and its residue, a uniform
+gradient across the corridor, turns the direction into the walls by up to 13 degrees.
 
 Numbers are block floats m * 2**e with |m| in [2**13, 2**14); helpers return them in registers
 (self.m/e, sm/se, cm/ce, zx/zy/zq), never as tuples, so ``grad`` and ``value`` allocate
