@@ -155,7 +155,7 @@ def main() -> int:
                     r["orders"][-1])
         err, clr = last["final_error_m"], last["min_clearance_m"]
         sim_s = sum(o["time_s"] for o in r["orders"])
-        print(f"  seed {r['seed']}: {last['order']} from {r['start_room']}: {last['outcome']}"
+        print(f"  seed {r['seed']}: {last['order']} from {last['rooms'][0]}: {last['outcome']}"
               f", collisions {last['collisions']}, min clearance "
               f"{'-' if clr is None else format(clr, '.3f')} m, final error "
               f"{'-' if err is None else format(err, '.3f')} m, rooms "
