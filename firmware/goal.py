@@ -51,7 +51,7 @@ except ImportError:
     def const(x):
         return x
 
-_N = const(10)                 # series terms: the tail is < 1e-4 of the first at D = W/2
+_N = const(10)                 # series terms: the tail < 1e-4 of the sum at D = W/2
 _MARGIN_UM = const(10000)      # the goal is kept this far inside the rectangle [um]
 _LN2_Q15 = const(22713)        # ln 2, Q15
 _T0 = const(74258)             # pi / (2 ln 2), Q15: rho0 = 2**-(T0 / 2**15)
@@ -462,7 +462,7 @@ class GoalField:
         rr = 32768                                       # (r / rho0)^(n-1), Q15
         cn = 32768                                       # c^n, Q15
         vv = 4096                                        # V_n = (1 - c^n)/(1 - c), Q12
-        u0 = 0                                           # U_{n-2}, U_{n-1}, Q12
+        u0 = 0                                           # U_{n-2}, U_{n-1}, Q12 (<= 15)
         u1 = 4096
         t0 = 16384                                       # T_{n-1}, T_n = cos(n b), Q14
         t1 = x
@@ -470,16 +470,16 @@ class GoalField:
         aw = 0
         n = 1
         while n <= _N:
-            q = (p[n - 1] * rr) >> 15
-            cn = (cn * c) >> 15
+            q = (p[n - 1] * rr + 16384) >> 15
+            cn = (cn * c + 16384) >> 15
             uu = (u1 << 2) // n                          # U~ = U_{n-1} / n, Q14
             ww = (vv << 2) // n                          # W = V_n / n, Q14
             if grad:                                     # q U~ (1 + c^n), q T W   * 2**10
-                au += (((q * uu) >> 14) * (16384 + (cn >> 1))) >> 4
-                aw += (((q * t1) >> 14) * ww) >> 4
+                au += ((((q * uu + 8192) >> 14) * (16384 + (cn >> 1))) + 8) >> 4
+                aw += ((((q * t1 + 8192) >> 14) * ww) + 8) >> 4
             else:                                        # q U~ W
-                au += (((q * uu) >> 14) * ww) >> 4
-            rr = (rr * y) >> 15
+                au += ((((q * uu + 8192) >> 14) * ww) + 8) >> 4
+            rr = (rr * y + 16384) >> 15
             if rr == 0:
                 break
             vv = 4096 + (((c >> 1) * vv) >> 14)

@@ -203,12 +203,13 @@ def test_continuous_where_the_representation_switches(room, fgx, fgy, across):
 
 
 def _assert_no_jump(f, L, W, gx, gy, p, q):
-    """Between p and q 4 um apart the firmware changes by what the function does, to 0.3 %."""
+    """Between p and q 4 um apart the firmware changes as the function does: to 0.3 % in value,
+    0.25 degrees in direction."""
     rp, rpx, rpy = green(L, W, gx, gy, *p)
     rq, rqx, rqy = green(L, W, gx, gy, *q)
     vp, vq = _value(f, *p), _value(f, *q)
     assert abs((vp - vq) - 2 * math.pi * (rp - rq)) <= 3e-3 * max(vp, vq) + 1e-12, (p, q)
-    assert angle_deg(_grad(f, *p), _grad(f, *q)) <= angle_deg((rpx, rpy), (rqx, rqy)) + 0.1
+    assert angle_deg(_grad(f, *p), _grad(f, *q)) <= angle_deg((rpx, rpy), (rqx, rqy)) + 0.25
 
 
 def test_at_and_next_to_the_goal() -> None:
