@@ -49,6 +49,10 @@ class Recording:
     outputs: list[list[Frame]] = field(default_factory=list)   # per period, what it sent
     charges: list[int] = field(default_factory=list)          # planner.field.n after it
     hits: list[int] = field(default_factory=list)             # planner.stick.hit after it
+    rooms: list[int] = field(default_factory=list)            # planner.room after it
+    phases: list[int] = field(default_factory=list)           # planner.phase (PH_*) after it
+    states: list[int] = field(default_factory=list)           # planner.state after it
+    replans: list[int] = field(default_factory=list)          # planner.replans after it
 
     def write(self, path: str | Path) -> None:
         lines = ["# bengala planner recording, see tests/firmware/mp_replay.py"]
@@ -70,7 +74,9 @@ class Recording:
 
 def record(scenario_path: str | Path, periods: int = 600) -> Recording:
     """Run the scenario's first order (a door or a point) for up to ``periods`` control
-    periods, or until the planner stops."""
+    periods, or until the planner stops. Besides the frames, the recording notes the
+    planner's room, phase, state, charges and re-plans after every period (for the tests to
+    find the hand-overs; they are not written to the file)."""
     scn = load_scenario(scenario_path)
     fp = scn.floorplan
     agv = fp.agv
@@ -131,6 +137,10 @@ def record(scenario_path: str | Path, periods: int = 600) -> Recording:
             rec.outputs.append(outs)
             rec.charges.append(planner.field.n)
             rec.hits.append(planner.stick.hit)
+            rec.rooms.append(planner.room)
+            rec.phases.append(planner.phase)
+            rec.states.append(planner.state)
+            rec.replans.append(planner.replans)
             if planner.state in (P.STATE_ARRIVED, P.STATE_UNREACHABLE, P.STATE_FAULT):
                 break
     finally:
