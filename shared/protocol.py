@@ -23,7 +23,17 @@ MOTOR_CMD          0x200   8    0: speed [mm/s, s16, front wheel]; 2: steer [0.0
                                 bytes 0..6 and the data id]
 PLANNER_STATUS     0x280   8    0: state [u8]; 1: charges [u8]; 2: x [cm, s16];
                                 4: y [cm, s16]; 6: heading [1/65536 turn, u16]
+EMERGENCY_STOP     0x010   2    0: source [node id, u8]; 1: cause [CAUSE_* bits, u8]
+HEARTBEAT_PLANNER  0x701   4    0: state [u8: 1 operational, 2 safe stop];
+HEARTBEAT_DRIVE    0x702   4    1: cause [CAUSE_* bits, u8]; 2: counter [u8, 0..15];
+HEARTBEAT_IR       0x703   4    3: crc [CRC-8 SAE J1850 over bytes 0..2 and the node's
+                                data id 0x70 + node id]
 =================  ======  ===  =====================================================
+
+Node ids (CANopen style: heartbeat id = 0x700 + node id): planner 1, drive 2, IR stick 3.
+MOTOR_CMD and the heartbeats are E2E-protected (firmware/e2e.py checks them: length, CRC with
+the frame's own data id, 4-bit alive counter, timeout); docs/can-bus.md has every frame byte by
+byte, the E2E rules, the timeouts and the stop bound.
 """
 
 try:
@@ -38,9 +48,21 @@ DRIVE_STATUS_ID = const(0x180)
 IR_RANGES_ID = const(0x190)
 MOTOR_CMD_ID = const(0x200)
 PLANNER_STATUS_ID = const(0x280)
+ESTOP_ID = const(0x010)             # EMERGENCY_STOP: the highest priority on the bus
+HB_BASE_ID = const(0x700)           # HEARTBEAT of node n: 0x700 + n
+HB_PLANNER_ID = const(0x701)
+HB_DRIVE_ID = const(0x702)
+HB_IR_ID = const(0x703)
 
 SYNC_LEN = const(1)
 FRAME_LEN = const(8)
+HB_LEN = const(4)
+ESTOP_LEN = const(2)
+
+# --- nodes ----------------------------------------------------------------------------------
+NODE_PLANNER = const(1)
+NODE_DRIVE = const(2)
+NODE_IR = const(3)
 
 # --- DRIVE_STATUS layout --------------------------------------------------------------------
 DS_ENCODER = const(0)       # u16, 0.1 mm counts
@@ -51,6 +73,7 @@ DS_COUNTER = const(7)       # u8
 ENCODER_UM_PER_COUNT = const(100)   # 0.1 mm
 DS_STATUS_ENABLED = const(1)
 DS_STATUS_FAULT = const(2)
+DS_STATUS_SAFE_STOP = const(4)      # the drive holds a latched safe stop (see HEARTBEAT)
 
 # --- IR_RANGES layout -----------------------------------------------------------------------
 IR_MAX_SENSORS = const(7)
@@ -67,6 +90,8 @@ MC_CRC = const(7)           # u8
 MODE_STOP = const(0)
 MODE_DRIVE = const(1)
 MOTOR_CMD_DATA_ID = const(0x20)     # E2E data id folded into the CRC
+REARM_STOPS = const(3)      # a drive in safe stop takes MODE_DRIVE again only after this
+#                             many valid MODE_STOP commands (speed 0) in a row
 
 # --- PLANNER_STATUS layout ------------------------------------------------------------------
 PS_STATE = const(0)
@@ -81,7 +106,47 @@ STATE_DRIVING = const(1)
 STATE_ARRIVED = const(2)
 STATE_FAULT = const(3)
 STATE_UNREACHABLE = const(4)        # the order's goal has no way left (doors blocked)
-STATE_NAMES = ("idle", "driving", "arrived", "fault", "unreachable")
+STATE_SAFE_STOP = const(5)          # supervision tripped: stopped until a new order (the
+#                                     cause is in the planner's HEARTBEAT)
+STATE_NAMES = ("idle", "driving", "arrived", "fault", "unreachable", "safe stop")
+
+# --- HEARTBEAT layout (every node, every SYNC) ----------------------------------------------
+HB_STATE = const(0)         # u8, HB_OPERATIONAL or HB_SAFE_STOP
+HB_CAUSE = const(1)         # u8, CAUSE_* bits: why the node is in its safe state (0: none)
+HB_COUNTER = const(2)       # u8, 0..15
+HB_CRC = const(3)           # u8
+HB_DATA_ID_BASE = const(0x70)       # E2E data id of node n's heartbeat: 0x70 + n
+HB_OPERATIONAL = const(1)   # running; its outputs are live
+HB_SAFE_STOP = const(2)     # holding the vehicle stopped (latched) until a fresh sequence
+HB_STATE_NAMES = ("-", "operational", "safe stop")
+
+# --- EMERGENCY_STOP layout ------------------------------------------------------------------
+ES_SOURCE = const(0)        # u8, node id of the sender (any node, or a panel: 0x7F)
+ES_CAUSE = const(1)         # u8, CAUSE_* bits
+NODE_OPERATOR = const(0x7F)         # a source outside the vehicle's nodes: panel, host, test
+
+# CAUSE_* bits, in HEARTBEAT.cause and EMERGENCY_STOP.cause
+CAUSE_DRIVE = const(0x01)   # the drive is lost (heartbeat), or it reported a safe stop
+CAUSE_IR = const(0x02)      # the IR stick is lost (heartbeat)
+CAUSE_PLANNER = const(0x04)  # the planner is lost (MOTOR_CMD or heartbeat)
+CAUSE_ESTOP = const(0x08)   # an EMERGENCY_STOP frame was received
+CAUSE_E2E = const(0x10)     # the loss was too many E2E errors (not only a timeout)
+
+# Every frame of the bus: (name in the DBC, id, length). tests/shared/test_dbc.py checks the
+# DBC against this table, frame by frame.
+FRAMES = (("EMERGENCY_STOP", ESTOP_ID, ESTOP_LEN), ("SYNC", SYNC_ID, SYNC_LEN),
+          ("DRIVE_STATUS", DRIVE_STATUS_ID, FRAME_LEN), ("IR_RANGES", IR_RANGES_ID, FRAME_LEN),
+          ("MOTOR_CMD", MOTOR_CMD_ID, FRAME_LEN),
+          ("PLANNER_STATUS", PLANNER_STATUS_ID, FRAME_LEN),
+          ("HEARTBEAT_PLANNER", HB_PLANNER_ID, HB_LEN), ("HEARTBEAT_DRIVE", HB_DRIVE_ID, HB_LEN),
+          ("HEARTBEAT_IR", HB_IR_ID, HB_LEN))
+
+# The E2E-protected frames: (id, length, data id). Counter in the low nibble of byte len - 2,
+# CRC-8 SAE J1850 over bytes 0 .. len - 2 and the data id in byte len - 1.
+E2E_FRAMES = ((MOTOR_CMD_ID, FRAME_LEN, MOTOR_CMD_DATA_ID),
+              (HB_PLANNER_ID, HB_LEN, HB_DATA_ID_BASE + NODE_PLANNER),
+              (HB_DRIVE_ID, HB_LEN, HB_DATA_ID_BASE + NODE_DRIVE),
+              (HB_IR_ID, HB_LEN, HB_DATA_ID_BASE + NODE_IR))
 
 
 # --- little-endian field helpers (no allocation) -------------------------------------------
@@ -145,6 +210,35 @@ def pack_drive_status(buf, encoder, steer_cdeg, speed_mm_s, status, counter):
     put_s16(buf, DS_SPEED, speed_mm_s)
     buf[DS_STATUS] = status & 0xFF
     buf[DS_COUNTER] = counter & 0xFF
+
+
+def e2e_seal(buf, n, data_id):
+    """Close an n-byte E2E frame: the CRC of bytes 0 .. n - 2 and the data id in byte n - 1."""
+    buf[n - 1] = crc8_j1850(buf, n - 1, data_id)
+
+
+def hb_id(node):
+    """CAN id of node's HEARTBEAT."""
+    return HB_BASE_ID + node
+
+
+def hb_data_id(node):
+    """E2E data id of node's HEARTBEAT."""
+    return HB_DATA_ID_BASE + node
+
+
+def pack_heartbeat(buf, node, state, cause, counter):
+    """node's HEARTBEAT into a 4-byte buffer: state, cause bits, alive counter, CRC."""
+    buf[HB_STATE] = state & 0xFF
+    buf[HB_CAUSE] = cause & 0xFF
+    buf[HB_COUNTER] = counter & 0x0F
+    buf[HB_CRC] = crc8_j1850(buf, 3, HB_DATA_ID_BASE + node)
+
+
+def pack_estop(buf, source, cause):
+    """EMERGENCY_STOP into a 2-byte buffer."""
+    buf[ES_SOURCE] = source & 0xFF
+    buf[ES_CAUSE] = cause & 0xFF
 
 
 def pack_planner_status(buf, state, charges, x_cm, y_cm, heading):
