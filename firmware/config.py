@@ -40,4 +40,9 @@ class Config:
         self.back_max_mm = 250          # [mm] per episode
         self.gap_mm = 560               # openings narrower than this (2 R + 6 cm) are closed
         self.period_ms = 20
+        # supervision of the other nodes (docs/can-bus.md): their heartbeats, E2E-checked
+        self.hb_timeout_periods = 5     # a node is lost after this many SYNCs without a valid
+        #                                 heartbeat (5 x 20 ms = 100 ms)
+        self.e2e_max_delta = 2          # largest accepted counter step (1 frame may be lost)
+        self.e2e_error_limit = 6        # E2E error score that gives a node up (firmware/e2e.py)
         self.steer_gain_q8 = 256        # steering angle per heading error, Q8 (1.0)

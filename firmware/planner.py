@@ -22,9 +22,20 @@ kept); with no way left the planner stops in STATE_UNREACHABLE.
 
 The route search and a re-plan allocate (lists of doors); they run when an order arrives and
 when a door is found blocked, never in an ordinary step.
+
+Supervision (docs/can-bus.md): the drive's and the stick's HEARTBEATs are E2E-checked
+(firmware/e2e.py), ticked by SYNC. When either is lost (no valid heartbeat for
+hb_timeout_periods, or too many E2E errors), when the drive reports a safe stop of its own, or
+when an EMERGENCY_STOP is heard, the planner steps at every SYNC even without the nodes' data,
+enters STATE_SAFE_STOP in that step and commands MODE_STOP, speed 0, from it on; entering it,
+it sends EMERGENCY_STOP once (so the drive latches too), and its own HEARTBEAT carries the
+cause bits. Only a new order leaves the safe stop, and orders are refused (ERR_LINK) while a
+cause persists. A node never heard from is not supervised (NODATA): without its data frames
+the planner does not step, so nothing moves.
 """
 
 from firmware.doorway import Doorway
+from firmware.e2e import ERROR as E2E_ERROR, Heartbeat
 from firmware.drive import Control, Odometry
 from firmware.field import Field
 from firmware.fixmath import absmax, atan2_bam, isqrt, nshift
@@ -40,8 +51,10 @@ ERR_UNREACHABLE = 3     # no way from here to there (or every way is blocked)
 ERR_TABLE = 4           # the image has no table for a (room, door) the route needs
 ERR_POSE = 5            # the AGV's position is in no room of the image
 ERR_DOOR = 6            # no such door, or not a door of the room the AGV is in
+ERR_LINK = 7            # a CAN node is lost, or the drive holds a safe stop
 REASONS = ("ok", "unknown room", "not in the room's configuration space", "unreachable",
-           "no table for that room and door", "the AGV is in no room", "not a door here")
+           "no table for that room and door", "the AGV is in no room", "not a door here",
+           "a CAN node is lost or the drive is in safe stop")
 
 # what the AGV is doing inside DRIVING
 PH_ROOM = 0             # following a room's field toward the next door
@@ -63,9 +76,19 @@ class Planner:
         self.state = P.STATE_IDLE
         self.cmd = bytearray(P.FRAME_LEN)
         self.status = bytearray(P.FRAME_LEN)
-        self.tx_id = [P.MOTOR_CMD_ID, P.PLANNER_STATUS_ID]
-        self.tx_buf = [self.cmd, self.status]
+        self.hb = bytearray(P.HB_LEN)          # the planner's HEARTBEAT
+        self.es = bytearray(P.ESTOP_LEN)       # EMERGENCY_STOP, sent when the safe stop begins
+        self.tx_id = [P.MOTOR_CMD_ID, P.PLANNER_STATUS_ID, P.HB_PLANNER_ID, P.ESTOP_ID]
+        self.tx_buf = [self.cmd, self.status, self.hb, self.es]
         self.tx_n = 0
+        # supervision: the drive's and the stick's heartbeats
+        t = cfg.hb_timeout_periods
+        self.hb_drive = Heartbeat(P.HB_LEN, P.hb_data_id(P.NODE_DRIVE), t, cfg.e2e_max_delta,
+                                  cfg.e2e_error_limit)
+        self.hb_ir = Heartbeat(P.HB_LEN, P.hb_data_id(P.NODE_IR), t, cfg.e2e_max_delta,
+                               cfg.e2e_error_limit)
+        self.estop_in = 0                 # 1: an EMERGENCY_STOP heard, not yet acted on
+        self.cause = 0                    # CAUSE_* bits of the safe stop, 0 outside it
         self.counter = 0                  # MOTOR_CMD alive counter, 0..15
         self.sync_seen = 0
         self.drive_fresh = 0
@@ -123,6 +146,10 @@ class Planner:
     def go_door(self, room, door):
         """Leave room (index) through door (index): cross it into the room beyond and stop
         there, or stop at it when it leads outside. :return: True when accepted."""
+        if self.causes():
+            self._refuse(ERR_LINK)
+            return False
+        self.cause = 0
         self.room = room
         self.goal_on = 0
         self.blocked = []
@@ -134,6 +161,8 @@ class Planner:
         """Go to the point (x, y) [mm] of room (index), measured from the room's south-west
         corner, by the best door sequence. :return: OK, or the ERR_* why it is refused (the
         AGV then stays where it is)."""
+        if self.causes():
+            return self._refuse(ERR_LINK)
         rooms = self.image.rooms
         if room < 0 or room >= len(rooms):
             return self._refuse(ERR_ROOM)
@@ -153,6 +182,7 @@ class Planner:
         if e != OK:
             self.goal_on = 0
             return self._refuse(e)
+        self.cause = 0
         return self._start_leg(False)
 
     def _plan(self):
@@ -210,15 +240,38 @@ class Planner:
     def on_frame(self, can_id, data):
         if can_id == P.SYNC_ID:
             self.sync_seen = 1
+            self.hb_drive.tick()
+            self.hb_ir.tick()
         elif can_id == P.DRIVE_STATUS_ID and len(data) == P.FRAME_LEN:
             self.odo.update(P.get_u16(data, P.DS_ENCODER), P.get_s16(data, P.DS_STEER))
             self.drive_fresh = 1
         elif can_id == P.IR_RANGES_ID and len(data) == P.FRAME_LEN:
             self.stick.on_frame(data)
+        elif can_id == P.HB_DRIVE_ID:
+            self.hb_drive.on_frame(data)
+        elif can_id == P.HB_IR_ID:
+            self.hb_ir.on_frame(data)
+        elif can_id == P.ESTOP_ID:
+            self.estop_in = 1
+
+    def causes(self):
+        """What supervision finds wrong now: CAUSE_* bits, 0 when all is well."""
+        c = P.CAUSE_ESTOP if self.estop_in else 0
+        d = self.hb_drive
+        if d.lost() or d.node_state == P.HB_SAFE_STOP:
+            c |= P.CAUSE_DRIVE
+        if self.hb_ir.lost():
+            c |= P.CAUSE_IR
+        if d.state == E2E_ERROR or self.hb_ir.state == E2E_ERROR:
+            c |= P.CAUSE_E2E
+        return c
 
     def ready(self):
-        """True once this period's SYNC, drive status and IR ranges have all arrived."""
-        return self.sync_seen and self.drive_fresh and self.stick.fresh
+        """True once this period's SYNC, drive status and IR ranges have all arrived; or, when
+        supervision finds something wrong, at the SYNC alone (to command the stop)."""
+        if not self.sync_seen:
+            return False
+        return (self.drive_fresh and self.stick.fresh) or self.causes() != 0
 
     # --- the control step -----------------------------------------------------------------
     def _arrived(self, x_um, y_um):
@@ -268,6 +321,13 @@ class Planner:
         self.sync_seen = 0
         self.drive_fresh = 0
         self.steps += 1
+        c = self.causes()
+        self.estop_in = 0
+        tell = 0
+        if c and self.state != P.STATE_SAFE_STOP:
+            self.state = P.STATE_SAFE_STOP      # MODE_STOP from this step on, until an order
+            self.cause = c
+            tell = not (c & P.CAUSE_ESTOP)      # an e-stop heard needs no echo
         odo = self.odo
         x = odo.x_um
         y = odo.y_um
@@ -330,4 +390,10 @@ class Planner:
         self.counter = (self.counter + 1) & 0x0F
         P.pack_motor_cmd(self.cmd, self.ctl.speed_mm_s, self.ctl.steer_cdeg, mode, self.counter)
         P.pack_planner_status(self.status, self.state, self.field.n, x // 10000, y // 10000, th)
-        self.tx_n = 2
+        P.pack_heartbeat(self.hb, P.NODE_PLANNER,
+                         P.HB_SAFE_STOP if self.state == P.STATE_SAFE_STOP else P.HB_OPERATIONAL,
+                         self.cause, self.counter)
+        self.tx_n = 3
+        if tell:
+            P.pack_estop(self.es, P.NODE_PLANNER, c)
+            self.tx_n = 4

@@ -1,10 +1,11 @@
 """Run a scenario: the firmware planner and the emulated nodes in lockstep on a CAN bus.
 
-Every period: the simulator sends SYNC; the drive and the IR stick answer with their frames;
-the planner (the firmware's own code, through its CPython HAL) steps and sends MOTOR_CMD; the
-drive takes it; the body moves for one period. Everything travels as CAN frames through
-python-can's ``virtual`` interface, and the order of events is fixed, so a run is
-deterministic and runs as fast as the CPU allows.
+Every period: the simulator sends SYNC; the drive and the IR stick answer with their frames
+and heartbeats; the planner (the firmware's own code, through its CPython HAL) steps and sends
+MOTOR_CMD, its status and its heartbeat; the drive takes them; the body moves for one period.
+Everything travels as CAN frames through python-can's ``virtual`` interface, and the order of
+events is fixed, so a run is deterministic and runs as fast as the CPU allows. Faults can be
+injected into any node's transmitter (``faults=``, sim.nodes.FaultInjector).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from firmware.planner import OK, REASONS, Planner
 from host.tables import build_image
 from shared import protocol as P
 from shared.tableformat import Image
-from sim.nodes import DriveNode, IrNode, firmware_config
+from sim.nodes import DriveNode, FaultInjector, IrNode, firmware_config
 from sim.scenario import Circle, DoorOrder, Scenario
 from sim.vehicle import Body
 from sim.world import World, room_walls
@@ -53,7 +54,8 @@ class OrderResult:
     blocked: list[str] = field(default_factory=list)    # doors found obstructed
     replans: int = 0
     outcome: str = "not started"
-    #  reached | missed | unreachable | rejected: <why> | timeout | stalled | fault | not started
+    #  reached | missed | unreachable | rejected: <why> | timeout | stalled | fault |
+    #  safe stop (supervision stopped the AGV: a node lost, or an e-stop) | not started
 
     def as_dict(self) -> dict:
         d = dict(self.__dict__)
@@ -78,6 +80,9 @@ class RunResult:
     charges: list[tuple[str, float, float, float]] = field(default_factory=list)
     #                                      # (room, x, y, strength b) in the building frame
     frames: int = 0
+    safety: np.ndarray | None = None       # (n, 5) per period, at its end: t, planner state,
+    #                                        drive's safe-stop cause bits, speed the drive
+    #                                        applied [m/s], actual front-wheel speed [m/s]
 
     @property
     def reached_all(self) -> bool:
@@ -115,7 +120,7 @@ def _door_distance(fp, door_id: str, room_id: str, x: float, y: float) -> tuple[
 
 
 def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=None,
-                 log_path: str | None = None) -> RunResult:
+                 log_path: str | None = None, faults=None) -> RunResult:
     """Drive the scenario's orders one after another; returns per-order results and traces.
 
     :param image: prebuilt table image for the scenario's floorplan (built here if None)
@@ -125,7 +130,16 @@ def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=
     :param log_path: write every frame on the bus there, in the format python-can's Logger
         picks by the suffix (.log: candump -L, readable by ``cantools decode`` and
         ``python -m can.player``), stamped with simulated time
+    :param faults: faults to inject into the nodes' transmitters, each a sim.nodes.Fault or a
+        tuple (start_s, node, kind[, end_s]): node "planner", "drive" or "ir"; kind
+        "silence", "corrupt", "repeat" or "freeze" (sim.nodes.FAULT_KINDS); from start_s to
+        end_s (default: to the end). An order that ends in a safe stop then runs on until the
+        body is at rest and SETTLE_S after the last fault ended, so that one can see that
+        nothing moves again by itself.
+    :raises ValueError: an unknown node or kind of fault
     """
+    inj = FaultInjector(faults or ())           # checks them first
+    watch_s = inj.quiet_s + SETTLE_S if inj.faults else 0.0
     fp = scn.floorplan
     agv = fp.agv
     img = Image(image if image is not None else build_image(fp))
@@ -143,9 +157,9 @@ def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=
              for _ in range(5)]
     sim_bus, drive_bus, ir_bus, fw_bus, tap = buses
     logger = can.Logger(log_path) if log_path else None
-    drive = DriveNode(drive_bus, body, agv)
-    ir = IrNode(ir_bus, body, world, agv, scn.sim.sensor_noise_m, rng)
-    hal = CanHal(fw_bus, planner)
+    drive = DriveNode(inj.bus(drive_bus, "drive"), body, agv)
+    ir = IrNode(inj.bus(ir_bus, "ir"), body, world, agv, scn.sim.sensor_noise_m, rng)
+    hal = CanHal(inj.bus(fw_bus, "planner"), planner)
     room_index = {r.id: k for k, r in enumerate(fp.rooms)}
     door_index = {d.id: k for k, d in enumerate(fp.doors)}
     planner.set_pose(round(body.x * 1e6), round(body.y * 1e6),
@@ -159,7 +173,8 @@ def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=
     results = [_order_result(o) for o in scn.orders]
     charges: list[tuple[str, float, float, float]] = []
     sync = bytearray(1)
-    done = (P.STATE_ARRIVED, P.STATE_UNREACHABLE, P.STATE_FAULT)
+    done = (P.STATE_ARRIVED, P.STATE_UNREACHABLE, P.STATE_FAULT, P.STATE_SAFE_STOP)
+    safety = []
     try:
         for res, order in zip(results, scn.orders):
             res.rooms.append(fp.rooms[planner.room].id)
@@ -183,6 +198,7 @@ def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=
                 if t >= scn.sim.time_limit_s:
                     res.outcome = "timeout"
                     break
+                inj.t = t
                 sync[0] = steps & 0xFF
                 sim_bus.send(can.Message(arbitration_id=P.SYNC_ID, data=bytes(sync),
                                          is_extended_id=False))
@@ -208,6 +224,7 @@ def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=
                 res.path_length_m += math.hypot(body.x - last_x, body.y - last_y)
                 last_x, last_y = body.x, body.y
                 traj.append((t, body.x, body.y, body.heading))
+                safety.append((t, planner.state, drive.cause, drive.applied, drive.act.speed))
                 o = planner.odo
                 est.append((o.x_um * 1e-6, o.y_um * 1e-6, o.heading() * 2 * math.pi / 65536))
                 if planner.charges_added > added:          # a new charge: where, how strong
@@ -224,6 +241,8 @@ def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=
                     progress(t)
                 if planner.state in done:
                     settle += 1                 # stopped: let the body come to rest
+                    if planner.state == P.STATE_SAFE_STOP and t < watch_s:
+                        continue                # faults: watch that nothing moves again
                     if drive.act.speed == 0.0 or settle * dt > SETTLE_S:
                         break
                     continue
@@ -250,6 +269,8 @@ def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=
                 res.outcome = "unreachable"
             elif planner.state == P.STATE_FAULT:
                 res.outcome = "fault"
+            elif planner.state == P.STATE_SAFE_STOP:
+                res.outcome = "safe stop"
             if not res.reached:
                 break
     finally:
@@ -257,4 +278,5 @@ def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=
             b.shutdown()
         if logger is not None:
             logger.stop()
-    return RunResult(results, np.array(traj), np.array(est), charges, frames)
+    return RunResult(results, np.array(traj), np.array(est), charges, frames,
+                     np.array(safety).reshape(-1, 5))

@@ -101,7 +101,7 @@ def test_capture_is_a_candump_log_that_cantools_decodes(tmp_path):
     db = cantools.database.load_file(str(Path(__file__).parents[2] / "shared" / "bengala.dbc"))
     ids = {m.arbitration_id for m in msgs}
     assert ids == {P.SYNC_ID, P.DRIVE_STATUS_ID, P.IR_RANGES_ID, P.MOTOR_CMD_ID,
-                   P.PLANNER_STATUS_ID}
+                   P.PLANNER_STATUS_ID, P.HB_PLANNER_ID, P.HB_DRIVE_ID, P.HB_IR_ID}
     for m in msgs:
         db.decode_message(m.arbitration_id, m.data)
         if m.arbitration_id == P.MOTOR_CMD_ID:
