@@ -80,9 +80,10 @@ class RunResult:
     charges: list[tuple[str, float, float, float]] = field(default_factory=list)
     #                                      # (room, x, y, strength b) in the building frame
     frames: int = 0
-    safety: np.ndarray | None = None       # (n, 5) per period, at its end: t, planner state,
-    #                                        drive's safe-stop cause bits, speed the drive
-    #                                        applied [m/s], actual front-wheel speed [m/s]
+    safety: np.ndarray | None = None       # (n, 6) per period, at its end: t, planner state,
+    #                                        planner's and drive's safe-stop cause bits
+    #                                        (CAUSE_*), speed the drive applied [m/s], actual
+    #                                        front-wheel speed [m/s]
 
     @property
     def reached_all(self) -> bool:
@@ -224,7 +225,8 @@ def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=
                 res.path_length_m += math.hypot(body.x - last_x, body.y - last_y)
                 last_x, last_y = body.x, body.y
                 traj.append((t, body.x, body.y, body.heading))
-                safety.append((t, planner.state, drive.cause, drive.applied, drive.act.speed))
+                safety.append((t, planner.state, planner.cause, drive.cause, drive.applied,
+                               drive.act.speed))
                 o = planner.odo
                 est.append((o.x_um * 1e-6, o.y_um * 1e-6, o.heading() * 2 * math.pi / 65536))
                 if planner.charges_added > added:          # a new charge: where, how strong
@@ -279,4 +281,4 @@ def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=
         if logger is not None:
             logger.stop()
     return RunResult(results, np.array(traj), np.array(est), charges, frames,
-                     np.array(safety).reshape(-1, 5))
+                     np.array(safety).reshape(-1, 6))
