@@ -36,8 +36,16 @@ class Config:
         self.front_bam = 2731           # half-width of the front cone [1/65536 turn] (15 deg)
         self.stop_mm = 120              # [mm] from the rim
         self.clear_mm = 220             # [mm]
+        self.fend = 1                   # drop the descent's component toward a charge within
+        #                                 guard_mm of the centre
         self.back_speed_mm_s = 100      # [mm/s]
         self.back_max_mm = 250          # [mm] per episode
+        # stagnation: stall_reflexes back-offs in a row that start within stall_mm of the
+        # first of them mean a limit cycle in front of an obstacle (the weakened charge's
+        # stagnation point lies inside the reflex zone); the stick then sweeps: every echo of
+        # the fan becomes a charge (docs/navigation.md, "Stagnation")
+        self.stall_reflexes = 3
+        self.stall_mm = 150             # [mm]
         self.gap_mm = 560               # openings narrower than this (2 R + 6 cm) are closed
         self.period_ms = 20
         # supervision of the other nodes (docs/can-bus.md): their heartbeats, E2E-checked

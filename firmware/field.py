@@ -216,8 +216,11 @@ class Field:
         s = nshift(absmax(self.dx, self.dy), 14)
         return (self.dx >> s) * nx + (self.dy >> s) * ny <= 0
 
-    def add_charge(self, x_um, y_um, rx_um, ry_um):
+    def add_charge(self, x_um, y_um, rx_um, ry_um, force=0):
         """The stick touched the obstacle point (x, y) [um] with the robot at (rx, ry).
+
+        ``force`` skips the covered-point test (a stall: the charges in place do not hold the
+        robot off, whatever the test says); the merge radius still applies.
 
         :return: 1 when a charge was added, 0 when the point was covered already
         """
@@ -234,7 +237,7 @@ class Field:
         if n >= self.max_charges:
             self.full += 1
             return 0
-        if self._covered(x_um, y_um, rx_um, ry_um):
+        if not force and self._covered(x_um, y_um, rx_um, ry_um):
             return 0
         # A_c = 2 pi kappa rho |grad v(p)|, i.e. b = kappa rho |grad v(p)| [rho in mm]
         if not self._strength(x_um, y_um):

@@ -98,6 +98,11 @@ class Planner:
         self.backing = 0                  # 1 while the protective reflex backs the AGV off
         self.back_um = 0                  # distance backed in this episode [um]
         self.reflexes = 0                 # protective back-offs so far
+        self.stall_x_um = 0               # where the current series of back-offs began [um]
+        self.stall_y_um = 0
+        self.stall_n = 0                  # back-offs in that series
+        self.stuck = 0                    # 1: a stall was detected, sweep in the next step
+        self.stalls = 0                   # stalls detected so far
         # room rectangle shrunk by the wall tolerance [um]: obstacle points outside are walls
         self.wx0 = 0
         self.wy0 = 0
@@ -217,6 +222,8 @@ class Planner:
             self.field.select_goal((rx + r) * 1000, (ry + r) * 1000, rl - 2 * r, rw - 2 * r,
                                    self.goal_x_um, self.goal_y_um, keep)
             self.phase = PH_GOAL
+        self.stall_n = 0
+        self.stuck = 0
         tol = self.cfg.wall_tol_mm
         self.wx0 = (rx + tol) * 1000
         self.wy0 = (ry + tol) * 1000
@@ -304,7 +311,7 @@ class Planner:
             return m
         return isqrt(dx * dx + dy * dy)
 
-    def _reflex(self, front_mm):
+    def _reflex(self, front_mm, x_um, y_um):
         """The protective field: back off from a reading too close in front."""
         c = self.cfg
         if self.backing:
@@ -315,6 +322,71 @@ class Planner:
             self.backing = 1
             self.back_um = 0
             self.reflexes += 1
+            self._stall_check(x_um, y_um)
+
+    def _fend(self, x_um, y_um, dx, dy):
+        """The heading [BAM] of the descent (dx, dy) (|.| < 2**15) with, for every charge
+        within the guard radius of the centre, the component toward it dropped (as within a
+        cell of a wall): the budget can leave a charge too weak to hold the AGV off its
+        obstacle point, and a flank passing it is outside the stick's fan."""
+        f = self.field
+        t = f.tab
+        px = (x_um - t.ox_um) // 125                  # config frame [1/8 mm]
+        py = (y_um - t.oy_um) // 125
+        g = self.cfg.guard_mm * 8                     # [1/8 mm], < 2**13
+        for j in range(f.n):
+            nx = f.cx[j] - px
+            ny = f.cy[j] - py
+            if nx >= g or nx <= -g or ny >= g or ny <= -g:
+                continue
+            d = isqrt(nx * nx + ny * ny)
+            if d == 0 or d >= g:
+                continue
+            nx = (nx << 8) // d                       # unit vector toward the charge, Q8
+            ny = (ny << 8) // d
+            dot = (dx * nx + dy * ny) >> 8            # < 2**16
+            if dot > 0:
+                dx -= (dot * nx) >> 8
+                dy -= (dot * ny) >> 8
+        if dx == 0 and dy == 0:
+            return self.want_bam
+        return atan2_bam(dy, dx)
+
+    def _stall_check(self, x_um, y_um):
+        """A back-off begins at (x, y) [um]: count it into the series begun within stall_mm,
+        or begin a new series here. stall_reflexes of them in a row is a stall."""
+        c = self.cfg
+        dx = (x_um - self.stall_x_um) // 1000                # [mm]
+        dy = (y_um - self.stall_y_um) // 1000
+        r = c.stall_mm
+        if self.stall_n > 0 and dx < r and dx > -r and dy < r and dy > -r:
+            self.stall_n += 1
+        else:
+            self.stall_x_um = x_um
+            self.stall_y_um = y_um
+            self.stall_n = 1
+        if self.stall_n >= c.stall_reflexes:
+            self.stall_n = 0
+            self.stuck = 1
+            self.stalls += 1
+
+    def _sweep(self, x_um, y_um):
+        """A stall: every echo of the fan within reach, not a known wall, becomes a charge
+        (the covered-point test skipped, the merge radius kept). The nearest reading alone
+        lands on the line of travel, where the field's lateral pull vanishes; the side
+        readings mark the side the obstacle extends to, and their charges push the robot to
+        the other side. :return: the charges added."""
+        st = self.stick
+        added = 0
+        for i in range(st.n):
+            r = st.range_mm[i]
+            if r < 0 or r > st.reach_mm:
+                continue
+            px = st.gx_um[i]
+            py = st.gy_um[i]
+            if px > self.wx0 and px < self.wx1 and py > self.wy0 and py < self.wy1:
+                added += self.field.add_charge(px, py, x_um, y_um, 1)
+        return added
 
     def step(self):
         """One control period. Fills the outbox (tx_n frames)."""
@@ -359,6 +431,9 @@ class Planner:
                 py = st.py_um
                 if px > self.wx0 and px < self.wx1 and py > self.wy0 and py < self.wy1:
                     self.charges_added += self.field.add_charge(px, py, x, y)
+            if self.stuck:
+                self.stuck = 0
+                self.charges_added += self._sweep(x, y)
             if self.phase == PH_GOAL:
                 if self._goal_mm(x, y) <= self.cfg.goal_mm:
                     self.state = P.STATE_ARRIVED
@@ -375,10 +450,13 @@ class Planner:
                 f = self.field
                 f.descent(x, y)
                 s = nshift(absmax(f.dx, f.dy), 15)
-                self.want_bam = atan2_bam(f.dy >> s, f.dx >> s)
+                if self.cfg.fend:
+                    self.want_bam = self._fend(x, y, f.dx >> s, f.dy >> s)
+                else:
+                    self.want_bam = atan2_bam(f.dy >> s, f.dx >> s)
                 if self.phase == PH_GOAL:
                     cap = self._goal_mm(x, y) * self.cfg.approach_per_s
-            self._reflex(st.front_mm)
+            self._reflex(st.front_mm, x, y)
             if self.backing:
                 self.ctl.back(self.cfg.back_speed_mm_s)
             else:

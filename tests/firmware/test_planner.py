@@ -87,6 +87,32 @@ def test_a_close_reading_ahead_adds_a_charge_and_backs_off():
     assert abs(cx - (4000 + 250 + 100)) <= 1
 
 
+def test_repeated_back_offs_on_the_spot_are_a_stall_and_the_stick_sweeps():
+    # a flat face 10 cm ahead, square to the heading; the fan's right half sees it too
+    face = [244, 152, 112, 100, None, None, None]      # -45, -30, -15, 0 deg, nothing left
+    p = Planner(IMAGE, Config())
+    p.set_pose(4_000_000, 3_000_000, 0)
+    p.go_door(0, 0)
+    for k in range(p.cfg.stall_reflexes):
+        _frames(p, 0, face)
+        p.step()                                         # too close: back off
+        assert p.backing and p.stalls == (1 if k == p.cfg.stall_reflexes - 1 else 0)
+        assert p.field.n == 1                            # the nearest reading: one charge
+        if k < p.cfg.stall_reflexes - 1:
+            _frames(p, 0, [])                            # clear: the back-off ends
+            p.step()
+            assert not p.backing
+    _frames(p, 0, face)
+    p.step()                                             # the sweep: the side echoes
+    assert p.field.n >= 2
+    t = p.field.tab
+    for j in range(1, p.field.n):                        # right of the line of travel
+        assert t.oy_um + p.field.cy[j] * 125 < 3_000_000 - 150_000
+    _frames(p, 0, face)
+    p.step()
+    assert p.backing                                     # still backing: the fan reads 10 cm
+
+
 def test_a_reading_of_a_known_wall_adds_no_charge():
     p = Planner(IMAGE, Config())
     p.set_pose(9_300_000, 1_000_000, 0)                  # 0.45 m from the east wall
