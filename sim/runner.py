@@ -229,14 +229,15 @@ def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=
                                drive.act.speed))
                 o = planner.odo
                 est.append((o.x_um * 1e-6, o.y_um * 1e-6, o.heading() * 2 * math.pi / 65536))
-                if planner.charges_added > added:          # a new charge: where, how strong
+                if planner.charges_added > added:          # new charges: where, how strong
                     f = planner.field
-                    j = f.n - 1
+                    new = planner.charges_added - added    # a stall sweep adds several
                     ox, oy = f.tab.ox_um * 1e-6, f.tab.oy_um * 1e-6
-                    charges.append((fp.rooms[planner.room].id, ox + f.cx[j] / 8000,
-                                    oy + f.cy[j] / 8000, f.bm[j] * 2.0 ** f.be[j]))
+                    for j in range(max(0, f.n - new), f.n):
+                        charges.append((fp.rooms[planner.room].id, ox + f.cx[j] / 8000,
+                                        oy + f.cy[j] / 8000, f.bm[j] * 2.0 ** f.be[j]))
                     added = planner.charges_added
-                    res.charges += 1
+                    res.charges += new
                 if fp.rooms[planner.room].id != res.rooms[-1]:
                     res.rooms.append(fp.rooms[planner.room].id)
                 if progress and steps % round(1 / dt) == 0:
