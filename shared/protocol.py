@@ -28,6 +28,8 @@ HEARTBEAT_PLANNER  0x701   4    0: state [u8: 1 operational, 2 safe stop];
 HEARTBEAT_DRIVE    0x702   4    1: cause [CAUSE_* bits, u8]; 2: counter [u8, 0..15];
 HEARTBEAT_IR       0x703   4    3: crc [CRC-8 SAE J1850 over bytes 0..2 and the node's
                                 data id 0x70 + node id]
+ISOTP_HOST_TO_AGV  0x6F0   8    ISO-TP (ISO 15765-2) PCI + data, padded with 0xCC
+ISOTP_AGV_TO_HOST  0x6F8   8    (firmware/isotp.py, docs/isotp.md): table uploads
 =================  ======  ===  =====================================================
 
 Node ids (CANopen style: heartbeat id = 0x700 + node id): planner 1, drive 2, IR stick 3.
@@ -53,6 +55,8 @@ HB_BASE_ID = const(0x700)           # HEARTBEAT of node n: 0x700 + n
 HB_PLANNER_ID = const(0x701)
 HB_DRIVE_ID = const(0x702)
 HB_IR_ID = const(0x703)
+ISOTP_HOST_TO_AGV_ID = const(0x6F0)     # the table-upload link (docs/isotp.md); low priority
+ISOTP_AGV_TO_HOST_ID = const(0x6F8)
 
 SYNC_LEN = const(1)
 FRAME_LEN = const(8)
@@ -139,7 +143,9 @@ FRAMES = (("EMERGENCY_STOP", ESTOP_ID, ESTOP_LEN), ("SYNC", SYNC_ID, SYNC_LEN),
           ("MOTOR_CMD", MOTOR_CMD_ID, FRAME_LEN),
           ("PLANNER_STATUS", PLANNER_STATUS_ID, FRAME_LEN),
           ("HEARTBEAT_PLANNER", HB_PLANNER_ID, HB_LEN), ("HEARTBEAT_DRIVE", HB_DRIVE_ID, HB_LEN),
-          ("HEARTBEAT_IR", HB_IR_ID, HB_LEN))
+          ("HEARTBEAT_IR", HB_IR_ID, HB_LEN),
+          ("ISOTP_HOST_TO_AGV", ISOTP_HOST_TO_AGV_ID, FRAME_LEN),
+          ("ISOTP_AGV_TO_HOST", ISOTP_AGV_TO_HOST_ID, FRAME_LEN))
 
 # The E2E-protected frames: (id, length, data id). Counter in the low nibble of byte len - 2,
 # CRC-8 SAE J1850 over bytes 0 .. len - 2 and the data id in byte len - 1.

@@ -58,7 +58,8 @@ def _both_ways(name, buf, raw):
 
 # the frames whose packing the tests below check against cantools: every frame of the bus
 PACKED = {"SYNC", "MOTOR_CMD", "DRIVE_STATUS", "IR_RANGES", "PLANNER_STATUS", "HEARTBEAT_PLANNER",
-          "HEARTBEAT_DRIVE", "HEARTBEAT_IR", "EMERGENCY_STOP"}
+          "HEARTBEAT_DRIVE", "HEARTBEAT_IR", "EMERGENCY_STOP", "ISOTP_HOST_TO_AGV",
+          "ISOTP_AGV_TO_HOST"}
 
 
 def test_every_frame_has_a_packing_test():
@@ -143,6 +144,22 @@ def test_emergency_stop(source, cause):
     P.pack_estop(buf, source, cause)
     _both_ways("EMERGENCY_STOP", buf, {"source": source, "cause": cause})
     assert set(DBC.get_message_by_name("EMERGENCY_STOP").senders) == {"PLANNER", "OPERATOR"}
+
+
+@pytest.mark.parametrize("name", ["ISOTP_HOST_TO_AGV", "ISOTP_AGV_TO_HOST"])
+@given(data=st.binary(min_size=8, max_size=8))
+def test_isotp_frames_are_opaque_8_byte_payloads(name, data):
+    """ISO-TP frames carry PCI bytes, not signals: the DBC gives them one 64-bit field, the
+    payload read little-endian (so a capture decodes without errors)."""
+    _both_ways(name, data, {"data": int.from_bytes(data, "little")})
+
+
+def test_isotp_ids_are_the_endpoints():
+    """firmware/isotp.py's link ids are the ones written down here (until it imports them)."""
+    from firmware import isotp
+
+    assert isotp.HOST_TO_AGV_ID == P.ISOTP_HOST_TO_AGV_ID
+    assert isotp.AGV_TO_HOST_ID == P.ISOTP_AGV_TO_HOST_ID
 
 
 def test_crc8_known_answer():
