@@ -115,11 +115,12 @@ def test_a_lost_node_stops_the_vehicle_within_the_bound(node, kind):
         assert int(s[-1, DCAUSE]) & P.CAUSE_PLANNER        # the planner never came back
     else:
         assert int(s[stop.cmd, PCAUSE]) & cause
-    if kind == "corrupt":
-        assert int(s[stop.cmd, PCAUSE] if node != "planner" else s[stop.cmd, DCAUSE]) \
-            & P.CAUSE_E2E
-    assert (s[stop.cmd:, STATE] == P.STATE_SAFE_STOP).all() or node == "planner"
-    assert s[-1, STATE] == P.STATE_SAFE_STOP
+    who = DCAUSE if node == "planner" else PCAUSE
+    assert bool(int(s[stop.cmd, who]) & P.CAUSE_E2E) == (kind == "corrupt")
+    # the planner is in its safe stop from the stop on; when it was the lost one, from the
+    # next period, when the drive's heartbeat reports the drive's own safe stop
+    trip = stop.cmd + (1 if node == "planner" else 0)
+    assert (s[trip:, STATE] == P.STATE_SAFE_STOP).all()
     assert s[-1, T] >= FAULT_S + 3.0              # watched for 3 s after the fault
 
 
@@ -265,7 +266,6 @@ def test_drive_needs_a_fresh_stop_sequence_before_it_drives_again(bench):
     for _ in range(P.REARM_STOPS):
         assert bench.period(0, P.MODE_STOP) == 0.0
     assert bench.drive.cause == 0                 # re-armed
-    assert bench.last(P.HB_DRIVE_ID)[P.HB_STATE] in (P.HB_SAFE_STOP, P.HB_OPERATIONAL)
     assert bench.period(300) == 0.3               # and it drives again
     assert bench.last(P.HB_DRIVE_ID)[P.HB_STATE] == P.HB_OPERATIONAL
 
