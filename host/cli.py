@@ -7,6 +7,7 @@ Subcommands::
     bengala sim SCENARIO [--json FILE] [--plot FILE] [--log FILE]     run a scenario
     bengala plot field FLOORPLAN [--room ID] [--door ID] -o DIR       figures of F0 (Figs. 5, 6)
     bengala route FLOORPLAN --from ROOM:X,Y --to ROOM:X,Y [--plot F]  the door sequence
+    bengala bus [--port N] [--host ADDR]                              a virtual CAN bus hub
 
 Exit status: 0 success; 1 a simulation in which some order was not reached; 2 a user error
 (a bad file, option or id), reported as one line ``bengala: <message>`` on stderr, never as a
@@ -437,6 +438,52 @@ def _cmd_sim(a: argparse.Namespace) -> int:
 
 
 # ----------------------------------------------------------------------------------------------
+# bengala bus
+# ----------------------------------------------------------------------------------------------
+
+
+def _cmd_bus(a: argparse.Namespace) -> int:
+    """Run the socketcand hub (host/bus.py) until Ctrl-C, printing who joins and leaves."""
+    from host.bus import Hub
+
+    if not 0 <= a.port <= 65535:
+        raise UsageError(f"--port: must be from 0 to 65535 (got {a.port})")
+
+    def event(kind: str, peer: str, detail: str) -> None:
+        stamp = time.strftime("%H:%M:%S")
+        if kind == "listening":
+            print(f"bengala bus: socketcand hub on {detail} (python-can: interface="
+                  f"'socketcand', host='{a.host}', port={hub.port}, channel='agv0'); "
+                  "Ctrl-C to stop", flush=True)
+        elif kind == "joined":
+            print(f"{stamp} {peer} joined", flush=True)
+        elif kind == "opened":
+            print(f"{stamp} {peer} opened bus {detail}", flush=True)
+        elif kind == "left":
+            print(f"{stamp} {peer} left: {detail}", flush=True)
+        elif kind == "error":
+            print(f"{stamp} {peer} error: {detail}", flush=True)
+
+    hub = Hub(a.host, a.port, on_event=event)
+    try:
+        hub.bind()
+    except OSError as e:
+        raise UsageError(f"--host {a.host} --port {a.port}: cannot listen: "
+                         f"{e.strerror or e}") from None
+    import signal
+
+    with contextlib.suppress(ValueError):        # not in the main thread: Ctrl-C only
+        signal.signal(signal.SIGTERM, lambda *_: hub.stop())
+    try:
+        hub.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    print(f"bengala bus: stopped; {_plural(hub.clients_served, 'client')} served, "
+          f"{_plural(hub.frames, 'frame')} forwarded", flush=True)
+    return 0
+
+
+# ----------------------------------------------------------------------------------------------
 # bengala plot field
 # ----------------------------------------------------------------------------------------------
 
@@ -622,6 +669,21 @@ def build_parser() -> argparse.ArgumentParser:
                      help="capture every CAN frame (.log: candump format, for cantools decode "
                           "and can.player; .asc, .blf, .csv also work), simulated timestamps")
     sim.set_defaults(func=_cmd_sim)
+
+    from host.bus import DEFAULT_HOST, DEFAULT_PORT
+
+    bus = sub.add_parser("bus", help="a virtual CAN bus across processes (socketcand hub)",
+                         description="Run a virtual CAN bus that programs in other processes "
+                                     "join over TCP with the socketcand protocol (raw mode): "
+                                     "python-can's socketcand interface, the firmware's "
+                                     "firmware/hal_socketcand.py. Every frame goes to every "
+                                     "other client on the same bus name (channel). Runs until "
+                                     "Ctrl-C, printing the clients joining and leaving.")
+    bus.add_argument("--port", type=int, default=DEFAULT_PORT, metavar="N",
+                     help=f"TCP port (default {DEFAULT_PORT}, socketcand's; 0: a free one)")
+    bus.add_argument("--host", default=DEFAULT_HOST, metavar="ADDR",
+                     help=f"address to listen on (default {DEFAULT_HOST}: this machine only)")
+    bus.set_defaults(func=_cmd_bus)
 
     plot = sub.add_parser("plot", help="figures", description="Figures of the room fields.")
     plot.set_defaults(func=None, help_of=plot)
