@@ -327,10 +327,11 @@ class SerialLink:
         return got
 
 
-def serve(link, idle_s=0):
-    """Run ``link`` until ``idle_s`` seconds pass without a good frame (0: forever)."""
+def serve(link, idle_s=0, until=None):
+    """Run ``link`` until ``idle_s`` seconds pass without a good frame (0: forever), or until
+    ``until()`` is true (checked between frames; tests stop a thread with it)."""
     port = link.port
-    while True:
+    while until is None or not until():
         n = link.poll()
         if not n:
             if idle_s and ticks_diff(ticks_ms(), link.last_rx) >= idle_s * 1000:
