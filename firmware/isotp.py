@@ -37,15 +37,14 @@ Errors are reported, never raised: ``rx_err`` / ``tx_err`` hold the last code of
 ``rx_errs`` / ``tx_errs`` count them.
 """
 
+from shared.protocol import ISOTP_AGV_TO_HOST_ID as AGV_TO_HOST_ID  # noqa: F401
+from shared.protocol import ISOTP_HOST_TO_AGV_ID as HOST_TO_AGV_ID  # noqa: F401
+
 try:
     from micropython import const
 except ImportError:  # CPython
     def const(x):
         return x
-
-# The pair of ids of the table-upload link (to be listed in shared/protocol.py and the DBC).
-HOST_TO_AGV_ID = const(0x6F0)
-AGV_TO_HOST_ID = const(0x6F8)
 
 # outcomes, after ISO 15765-2's N_Result
 OK = const(0)

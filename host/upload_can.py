@@ -2,9 +2,10 @@
 
 A :class:`CanTransport` moves whole messages (up to 4095 bytes each) between the host and the
 AGV's ISO-TP endpoint (firmware/isotp.py) with can-isotp, on the id pair
-``HOST_TO_AGV_ID`` (0x6F0) / ``AGV_TO_HOST_ID`` (0x6F8). It has the two methods a
-transport-independent session needs, ``send(bytes)`` and ``recv(timeout) -> bytes | None``,
-so the upload session (hello, upload begin / chunk / commit, status, ack / nack) runs over it
+``shared.protocol.ISOTP_HOST_TO_AGV_ID`` (0x6F0) / ``ISOTP_AGV_TO_HOST_ID`` (0x6F8). It has
+what a transport-independent session needs, ``send(bytes)``, ``recv(timeout) -> bytes |
+None`` and ``max_payload`` (4093: a link message's payload after its 2-byte header), so the
+upload session (hello, upload begin / chunk / commit, status, ack / nack) runs over it
 as it runs over the serial link::
 
     with open_transport("socketcand://127.0.0.1:29536/agv0") as link:
@@ -31,9 +32,11 @@ from typing import Any
 import can
 import isotp
 
-from firmware.isotp import AGV_TO_HOST_ID, HOST_TO_AGV_ID
+from shared import link as L
+from shared.protocol import ISOTP_AGV_TO_HOST_ID as AGV_TO_HOST_ID
+from shared.protocol import ISOTP_HOST_TO_AGV_ID as HOST_TO_AGV_ID
 
-MAX_MESSAGE = 4095          # bytes: the 12-bit FF_DL, and the AGV's receive buffer
+MAX_MESSAGE = L.HEADER_LEN + L.MAX_PAYLOAD_ISOTP    # 4095: the 12-bit FF_DL, the AGV's buffer
 
 #: can-isotp parameters of the host's stack. Padding to 8 bytes as ISO 15765-2 recommends for
 #: classic CAN (the AGV accepts both); the AGV's flow control sets BS and STmin for what the
@@ -95,6 +98,8 @@ class CanTransport:
         p = dict(DEFAULT_PARAMS)
         p.update(params or {})
         self.max_message = int(p["max_frame_size"])
+        #: the largest link payload a message carries (what host/upload.py's sessions ask)
+        self.max_payload = min(self.max_message, MAX_MESSAGE) - L.HEADER_LEN
         self.notifier = can.Notifier(bus, [], timeout=0.05)
         address = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=tx_id, rxid=rx_id)
         self.stack = isotp.NotifierBasedCanStack(bus, self.notifier, address=address,
