@@ -10,7 +10,6 @@ message sequence gives the same replies, byte for byte, under the real MicroPyth
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import struct
