@@ -75,7 +75,10 @@ def open_bus(url: str) -> can.BusABC:
         if not u.hostname or not u.port or not channel:
             raise ValueError("%r: socketcand needs host, port and channel: "
                              "socketcand://HOST:PORT/CHANNEL" % url)
-        return can.Bus(interface="socketcand", host=u.hostname, port=u.port, channel=channel)
+        # tcp_tune: TCP_NODELAY and TCP_QUICKACK; without them Nagle and delayed ACKs hold
+        # small writes (a FC, an ACK) back by some 40 ms each
+        return can.Bus(interface="socketcand", host=u.hostname, port=u.port, channel=channel,
+                       tcp_tune=True)
     channel = (u.netloc + u.path) if u.netloc else u.path.lstrip("/")
     if not channel:
         raise ValueError("%r: no channel after %s://" % (url, u.scheme))

@@ -43,9 +43,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from firmware import isotp as T
+from firmware.config import Config
 from firmware.isotp import AGV_TO_HOST_ID as AGV_ID
 from firmware.isotp import HOST_TO_AGV_ID as HOST_ID
+from firmware.link_serial import Station
+from firmware.slots import RamRegion, Slots
 from host import upload_can
+from host.bus import Hub
+from host.floorplan import load_floorplan
+from host.tables import build_tables, encode_image
+from host.upload import UploadSession, image_crc
+from shared import link as L
 
 ROOT = Path(__file__).resolve().parents[2]
 TICK_US = 100                       # the firmware's tick in these tests [us]
@@ -61,6 +69,7 @@ class Relay:
     returns the frames to pass on instead: [] drops, [d, d] duplicates."""
 
     def __init__(self, channel: str) -> None:
+        self.channel = channel          # the peer joins channel-peer, the firmware channel-fw
         self.peer_side = can.Bus(interface="virtual", channel=channel + "-peer")
         self.fw_side = can.Bus(interface="virtual", channel=channel + "-fw")
         self.log: list[tuple[float, str, bytes]] = []
@@ -1014,9 +1023,12 @@ def test_open_bus_socketcand_reaches_the_server() -> None:
 
 
 class _FwThread:
-    """The firmware endpoint serviced in a thread, answering every message with ``reply``."""
+    """The firmware endpoint serviced in a thread, answering every message with ``reply``
+    (replies queue while one is being sent); ``relay``, if any, pumped in the same loop."""
 
-    def __init__(self, bus: can.BusABC, reply: Callable[[bytes], bytes | None], **kw) -> None:
+    def __init__(self, bus: can.BusABC, reply: Callable[[bytes], bytes | None],
+                 relay: Relay | None = None, **kw) -> None:
+        self.relay = relay
         self.ep = T.Endpoint(HOST_ID, AGV_ID, tick_us=TICK_US, **kw)
         self.node = FwNode(bus, self.ep)
         self.replies: list[bytes] = []
@@ -1032,6 +1044,8 @@ class _FwThread:
 
     def _run(self) -> None:
         while not self.stop.is_set():
+            if self.relay is not None:
+                self.relay.pump()
             if self.replies and not self.ep.tx_busy:
                 self.node.send(self.replies.pop(0))
             self.node.service()
@@ -1107,3 +1121,156 @@ def test_bus_cost_counts_what_the_relay_counts(links) -> None:
     assert upload_can.message_frames(4095, 0) == (1 + 585, 1)      # 6 + 584 * 7 + 1
     assert upload_can.message_frames(4096) == (1 + 585, 1)         # escape: FF 2 + 585 * 7
     assert upload_can.message_frames(4095, 8) == (586, 1 + 584 // 8)
+
+
+# ----------------------------------------------------------------------------------------------
+# 7. the upload session (host/upload.py) over ISO-TP, into the AGV's station
+
+def _lab(spacing: float) -> bytes:
+    fp = load_floorplan(ROOT / "examples" / "lab.toml")
+    return encode_image(fp, build_tables(fp, spacing), spacing)
+
+
+@pytest.fixture(scope="module")
+def lab_images() -> tuple[bytes, bytes]:
+    """(the tables the AGV starts with, the tables uploaded): 11 215 and 7 887 bytes."""
+    return _lab(0.10), _lab(0.12)
+
+
+def _station(image: bytes) -> Station:
+    slots = Slots([RamRegion(65536), RamRegion(65536)], Config().radius_mm)
+    slots.install(0, image)
+    return Station(slots, Config(), max_payload=L.MAX_PAYLOAD_ISOTP)
+
+
+def test_upload_session_over_isotp_into_the_station(lab_images) -> None:
+    old, new = lab_images
+    station = _station(old)
+    name = uuid.uuid4().hex
+    fw_bus = can.Bus(interface="virtual", channel=name)
+    spy = can.Bus(interface="virtual", channel=name)
+    fw = _FwThread(fw_bus, station.handle)
+    try:
+        with upload_can.open_transport("virtual://" + name) as link:
+            assert link.max_payload == L.MAX_PAYLOAD_ISOTP
+            result = UploadSession(link).upload(new, chunk=L.MAX_PAYLOAD_ISOTP - L.CHUNK_HEADER)
+    finally:
+        fw.close()
+    frames = []
+    while (m := spy.recv(0)) is not None:
+        frames.append(m)
+    fw_bus.shutdown()
+    spy.shutdown()
+    assert result.before.crc == image_crc(old) and result.before.max_payload == 4093
+    assert result.after.crc == image_crc(new) and bytes(station.slots.image.buf) == new
+    assert result.chunks == 2 and result.repeated_bytes == 0 and result.stalls == 0
+    assert fw.ep.rx_errs == 0 and fw.ep.tx_errs == 0
+    # the two chunks are full ISO-TP messages: 4095 and 2 + 4 + 3798 bytes
+    ffs = [bytes(m.data) for m in frames if m.arbitration_id == HOST_ID and m.data[0] >> 4 == 1]
+    assert sorted(((f[0] & 0xF) << 8) | f[1] for f in ffs)[-2:] == [3804, 4095]
+
+
+def test_upload_session_over_isotp_survives_a_lost_and_a_repeated_cf(lab_images) -> None:
+    # CF 100 (of the first chunk) lost, CF 700 (of the second) twice: each ends that chunk's
+    # reception (wrong SN); the station then NACKs the next chunk's offset or the session
+    # finds the line quiet, asks, and sends again from where the AGV is.
+    old, new = lab_images
+    station = _station(old)
+    relay = Relay(uuid.uuid4().hex)
+    lost, twice = CfFault(">", 100, "drop"), CfFault(">", 700, "dup")
+    relay.fault = lambda way, d: [x for y in lost(way, d) for x in twice(way, y)]
+    fw_bus = can.Bus(interface="virtual", channel=relay.channel + "-fw")
+    fw = _FwThread(fw_bus, station.handle, relay=relay)
+    try:
+        with upload_can.open_transport("virtual://%s-peer" % relay.channel) as link:
+            result = UploadSession(link, timeout_s=0.5).upload(
+                new, chunk=L.MAX_PAYLOAD_ISOTP - L.CHUNK_HEADER)
+    finally:
+        fw.close()
+        fw_bus.shutdown()
+        relay.shutdown()
+    assert result.after.crc == image_crc(new) and bytes(station.slots.image.buf) == new
+    assert fw.ep.rx_errs == 2 and fw.ep.rx_err == T.ERR_WRONG_SN
+    assert result.chunks > 2 and result.repeated_bytes > 0
+
+
+_AGV_SCRIPT = """\
+# The AGV's link over CAN: socketcand client, ISO-TP endpoint, station. MicroPython or CPython.
+import sys
+import time
+from firmware.config import Config
+from firmware.hal_socketcand import SocketcandBus
+from firmware.isotp import AGV_TO_HOST_ID, HOST_TO_AGV_ID, Endpoint
+from firmware.link_serial import Station
+from firmware.slots import RamRegion, Slots
+from shared import link as L
+
+try:
+    ticks_ms = time.ticks_ms
+except AttributeError:
+    def ticks_ms():
+        return int(time.monotonic() * 1000)
+
+host, port, channel, image = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4]
+cfg = Config()
+slots = Slots([RamRegion(65536), RamRegion(65536)], cfg.radius_mm)
+with open(image, "rb") as f:
+    slots.install(0, f.read())
+station = Station(slots, cfg, max_payload=L.MAX_PAYLOAD_ISOTP)
+ep = Endpoint(HOST_TO_AGV_ID, AGV_TO_HOST_ID, tick_us=1000)
+bus = SocketcandBus(host, port, channel)
+replies = []
+
+
+def on_frame(can_id, data):
+    ep.on_frame(can_id, data, ticks_ms())
+    if ep.rx_ready:
+        r = station.handle(bytes(ep.rx_buf[:ep.rx_n]))
+        ep.release()
+        if r is not None:
+            replies.append(r)
+
+
+print("ready")
+while bus.receive(on_frame) >= 0:
+    now = ticks_ms()
+    if replies and not ep.tx_busy:
+        r = replies.pop(0)
+        ep.send(r, len(r), now)
+    ep.poll(now)
+    for k in range(ep.tx_n):
+        bus.put(ep.tx_id[k], ep.tx_buf[k], ep.tx_len[k])
+    bus.flush()
+    if not ep.tx_n and not replies:
+        bus.poller.poll(1)
+print("bye %08x %d %d %d" % (slots.crc, station.handled, ep.rx_msgs, ep.rx_errs))
+"""
+
+
+def test_upload_across_processes_to_the_firmware_under_micropython(lab_images, micropython,
+                                                                    tmp_path) -> None:
+    """host/upload.py over can-isotp over the socketcand hub (host/bus.py) to the AGV's link
+    under the real MicroPython: its own ISO-TP endpoint and station, in another process."""
+    old, new = lab_images
+    (tmp_path / "old.tables").write_bytes(old)
+    (tmp_path / "agv.py").write_text(_AGV_SCRIPT)
+    env = dict(os.environ, MICROPYPATH=str(ROOT))
+    with Hub(port=0) as hub:
+        with upload_can.open_transport("socketcand://%s:%d/isotp" % (hub.host, hub.port)) as link:
+            agv = subprocess.Popen([micropython, str(tmp_path / "agv.py"), hub.host,
+                                    str(hub.port), "isotp", str(tmp_path / "old.tables")],
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                   env=env, cwd=ROOT)
+            try:
+                assert agv.stdout.readline().strip() == "ready", agv.stderr.read()
+                result = UploadSession(link).upload(
+                    new, chunk=L.MAX_PAYLOAD_ISOTP - L.CHUNK_HEADER)
+            except BaseException:
+                agv.kill()
+                raise
+    out, err = agv.communicate(timeout=30)
+    assert agv.returncode == 0, err
+    assert result.before.crc == image_crc(old) and result.after.crc == image_crc(new)
+    bye = out.split()
+    assert bye[0] == "bye" and int(bye[1], 16) == image_crc(new)
+    assert int(bye[4]) == 0                                     # no ISO-TP error on the AGV
