@@ -30,6 +30,8 @@ handled), ``sock.write(buf, off, n)`` exists only on MicroPython (CPython uses `
 import select
 import socket
 
+from shared.protocol import SYNC_ID
+
 try:
     from micropython import const
 except ImportError:  # CPython
@@ -364,9 +366,11 @@ class SocketcandBus:
 
 
 class CanHal:
-    """Moves frames between a :class:`SocketcandBus` and a :class:`firmware.planner.Planner`
-    (the same job as hal_cpython.CanHal): every frame to ``on_frame``; as soon as the
-    period's frames are in (``ready()``), ``step()`` and the outbox out, in one write.
+    """Moves frames between a :class:`SocketcandBus` and a :class:`firmware.planner.Planner`,
+    as hal_cpython.CanHal does: every frame that has arrived to ``on_frame``, then, when the
+    period's frames are in (``ready()``), ``step()`` and the outbox out in one write. A SYNC
+    that finds the planner ready steps the period before it first, so that a read holding
+    more than one period's frames still gives one step per period.
 
     :param after_step: optional callable() run after each step, before the outbox is sent
         (main.py reports what changed on its console there, so that a reader of the console
@@ -382,21 +386,28 @@ class CanHal:
 
     def on_frame(self, can_id, data):
         p = self.planner
+        if can_id == SYNC_ID and p.ready():
+            self.step()
         p.on_frame(can_id, data)
-        if p.ready():
-            p.step()
-            self.steps += 1
-            if self.after_step is not None:
-                self.after_step()
-            bus = self.bus
-            for k in range(p.tx_n):
-                buf = p.tx_buf[k]
-                bus.put(p.tx_id[k], buf, len(buf))
-            bus.flush()
+
+    def step(self):
+        p = self.planner
+        p.step()
+        self.steps += 1
+        if self.after_step is not None:
+            self.after_step()
+        bus = self.bus
+        for k in range(p.tx_n):
+            buf = p.tx_buf[k]
+            bus.put(p.tx_id[k], buf, len(buf))
+        bus.flush()
 
     def service(self):
-        """Deliver what has arrived (stepping as periods complete).
+        """Deliver what has arrived; step if the period is complete.
 
         :return: frames delivered, -1 once the server has closed the connection
         """
-        return self.bus.receive(self._on_frame)
+        n = self.bus.receive(self._on_frame)
+        if self.planner.ready():
+            self.step()
+        return n

@@ -1,0 +1,249 @@
+"""The firmware in a process of its own: firmware/main.py under the real MicroPython, on the
+socketcand hub of host/bus.py, with the simulator's SYNC source, drive and IR stick joined
+through python-can (``run_scenario(..., firmware="micropython")``, ``bengala sim --firmware
+micropython``).
+
+What a user relies on: a run across processes is the same run as in process - the same true
+trajectory, bit for bit, the same frames in the same order (the candump logs are identical
+byte for byte), the same results per order, for one order and for a sequence of orders
+(including one the firmware refuses); the log is a candump file that python-can reads back,
+``cantools decode`` decodes and ``can.player`` replays onto a bus; a firmware that dies or
+cannot start ends the run at once with a message that says so and shows its stderr, never a
+hang.
+
+MicroPython is found on PATH or next to the Python running the tests; without it these tests
+skip, except under CI (the CI environment variable set), where they fail.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+
+from host.bus import Hub
+from host.cli import main
+from host.tables import build_image
+from shared import protocol as P
+from sim.runner import FirmwareError, find_micropython, run_scenario
+from sim.scenario import PointOrder, load_scenario
+
+ROOT = Path(__file__).resolve().parents[2]
+LAB_OBSTACLES = ROOT / "examples" / "lab-obstacles.toml"
+CROSS_ROOMS = ROOT / "tests" / "firmware" / "cross-rooms.toml"
+TIMEOUT_S = 120
+
+
+@pytest.fixture(scope="module", autouse=True)
+def micropython() -> str:
+    exe = find_micropython()
+    if exe is None:
+        why = "the micropython unix port is neither on PATH nor next to " + sys.executable
+        if os.environ.get("CI"):
+            pytest.fail(why)
+        pytest.skip(why)
+    return exe
+
+
+def _orders_scenario():
+    """cross-rooms.toml with two more orders: back from c to the middle of b, then a point
+    the firmware must refuse (closer to b's wall than the AGV's radius)."""
+    scn = load_scenario(CROSS_ROOMS)
+    return dataclasses.replace(scn, orders=scn.orders + (PointOrder("b", 0.4, 0.75),
+                                                         PointOrder("b", 0.1, 0.1)))
+
+
+SCENARIOS = {
+    "lab-obstacles": lambda: load_scenario(LAB_OBSTACLES),       # one door order, 4 obstacles
+    "cross-rooms": lambda: load_scenario(CROSS_ROOMS),           # a -> b -> c to a point
+    "three orders": _orders_scenario,                            # ... back to b, then refused
+}
+
+
+class Pair:
+    """A scenario run in process and across processes, each with its candump log."""
+
+    def __init__(self, name: str, tmp: Path) -> None:
+        self.scn = SCENARIOS[name]()
+        image = build_image(self.scn.floorplan)
+        self.log_in, self.log_mp = tmp / "in-process.log", tmp / "micropython.log"
+        t0 = time.perf_counter()
+        self.inproc = run_scenario(self.scn, image=image, log_path=str(self.log_in))
+        t1 = time.perf_counter()
+        self.mp = run_scenario(self.scn, image=image, log_path=str(self.log_mp),
+                               firmware="micropython")
+        self.wall = (t1 - t0, time.perf_counter() - t1)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory):
+    done: dict[str, Pair] = {}
+
+    def get(name: str) -> Pair:
+        if name not in done:
+            done[name] = Pair(name, tmp_path_factory.mktemp(name.replace(" ", "-")))
+        return done[name]
+
+    return get
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_across_processes_the_run_is_the_same_frame_for_frame(runs, name: str) -> None:
+    r = runs(name)
+    a, b = r.inproc, r.mp
+    assert len(a.trajectory) > 500
+    assert np.array_equal(a.trajectory, b.trajectory)       # bit for bit
+    assert a.frames == b.frames > 0
+    assert r.log_in.read_bytes() == r.log_mp.read_bytes()     # every frame, in order
+    assert a.as_dict() == b.as_dict()                         # outcomes, rooms, charges...
+    assert np.array_equal(a.safety, b.safety)
+    # the odometry estimate comes from PLANNER_STATUS across processes: whole centimetres
+    assert np.array_equal(a.estimate[:, 2], b.estimate[:, 2])
+    assert np.all(np.abs(a.estimate[:, :2] - b.estimate[:, :2]) < 0.01)
+
+
+def test_the_orders_reach_the_firmware_one_after_another(runs) -> None:
+    """Each order starts where the last one ended, in the same period as in process; the
+    refused one is reported with the firmware's reason, and the run stops there."""
+    b = runs("three orders").mp
+    assert [o.outcome for o in b.orders] == [
+        "reached", "reached", "rejected: not in the room's configuration space"]
+    assert [o.rooms for o in b.orders] == [["a", "b", "c"], ["c", "b"], ["b"]]
+    assert b.orders[0].charges >= 2            # the posts in a and in c were felt
+
+
+def test_the_log_of_a_run_across_processes_is_a_candump_file(runs, tmp_path: Path) -> None:
+    """python-can reads it back (one SYNC per 20 ms of simulated time), ``cantools decode``
+    decodes every frame with the DBC, and ``python -m can.player`` replays it onto a bus."""
+    r = runs("cross-rooms")
+    msgs = list(can.LogReader(str(r.log_mp)))
+    assert len(msgs) == r.mp.frames
+    syncs = [m.timestamp for m in msgs if m.arbitration_id == P.SYNC_ID]
+    assert syncs[1] - syncs[0] == pytest.approx(0.02)
+    assert {P.SYNC_ID, P.DRIVE_STATUS_ID, P.IR_RANGES_ID, P.MOTOR_CMD_ID,
+            P.PLANNER_STATUS_ID} <= {m.arbitration_id for m in msgs}
+
+    cantools = Path(sys.executable).parent / "cantools"
+    dec = subprocess.run([str(cantools), "decode", str(ROOT / "shared" / "bengala.dbc")],
+                         stdin=r.log_mp.open(), capture_output=True, text=True,
+                         timeout=TIMEOUT_S, check=False)
+    assert dec.returncode == 0, dec.stderr
+    lines = dec.stdout.splitlines()
+    assert len(lines) >= len(msgs)
+    assert "Unknown frame" not in dec.stdout
+    assert "MOTOR_CMD(" in dec.stdout and "PLANNER_STATUS(" in dec.stdout
+
+    # replay the first 400 frames onto the hub: a python-can listener gets them as logged
+    short = tmp_path / "short.log"
+    short.write_text("".join(r.log_mp.read_text().splitlines(keepends=True)[:400]))
+    with Hub(port=0) as hub:
+        rx = can.Bus(interface="socketcand", host=hub.host, port=hub.port, channel="agv0")
+        try:
+            play = subprocess.run(
+                [sys.executable, "-m", "can.player", "-i", "socketcand", "-c", "agv0",
+                 "--bus-kwargs", f"host={hub.host}", f"port={hub.port}",
+                 "--ignore-timestamps", "-g", "0", str(short)],
+                capture_output=True, text=True, timeout=TIMEOUT_S, check=False)
+            assert play.returncode == 0, play.stderr
+            got = []
+            while (m := rx.recv(2.0)) is not None and len(got) < 400:
+                got.append((m.arbitration_id, bytes(m.data)))
+        finally:
+            rx.shutdown()
+    assert got == [(m.arbitration_id, bytes(m.data)) for m in msgs[:400]]
+
+
+def _firmware_children() -> list[int]:
+    """This process's children that run firmware/main.py (the one the runner started)."""
+    me = os.getpid()
+    kids = Path(f"/proc/{me}/task/{me}/children").read_text().split()
+    return [int(k) for k in kids
+            if b"firmware/main.py" in Path(f"/proc/{k}/cmdline").read_bytes()]
+
+
+def test_a_firmware_killed_mid_run_ends_the_run_at_once_and_says_so() -> None:
+    killed = []
+
+    def kill_at_3_s(t_s: float) -> None:
+        if t_s >= 3.0 and not killed:
+            for pid in _firmware_children():
+                os.kill(pid, signal.SIGKILL)
+                killed.append(pid)
+
+    scn = load_scenario(LAB_OBSTACLES)
+    t0 = time.monotonic()
+    with pytest.raises(FirmwareError) as e:
+        run_scenario(scn, firmware="micropython", progress=kill_at_3_s)
+    assert killed
+    assert time.monotonic() - t0 < 30                     # no hang until some long timeout
+    text = str(e.value)
+    assert "killed by SIGKILL" in text
+    assert "in control period 150 (t = 3.00 s)" in text   # the SYNC after the kill
+    assert not _firmware_children()                       # nothing left behind
+
+
+def test_a_firmware_that_cannot_start_fails_with_its_stderr() -> None:
+    """A configuration the tables do not fit (another AGV radius): main.py refuses it at once;
+    the run fails with main.py's own message, not after a timeout."""
+    scn = load_scenario(LAB_OBSTACLES)
+    t0 = time.monotonic()
+    with pytest.raises(FirmwareError) as e:
+        run_scenario(scn, firmware="micropython", tune=lambda c: setattr(c, "radius_mm", 300))
+    assert time.monotonic() - t0 < 30
+    assert "exited with status 2" in str(e.value)
+    assert "tables were built for a 250 mm AGV, this one is 300 mm" in str(e.value)
+
+
+def test_faults_and_unknown_firmwares_are_refused_before_anything_starts() -> None:
+    scn = load_scenario(LAB_OBSTACLES)
+    with pytest.raises(ValueError, match="only with the firmware in process"):
+        run_scenario(scn, firmware="micropython", faults=[(1.0, "ir", "silence")])
+    with pytest.raises(ValueError, match="none of cpython, micropython"):
+        run_scenario(scn, firmware="java")
+
+
+# ----------------------------------------------------------------------------------------------
+# bengala sim --firmware
+
+def test_bengala_sim_with_the_firmware_under_micropython(tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture[str]
+                                                         ) -> None:
+    log = tmp_path / "run.log"
+    assert main(["sim", str(CROSS_ROOMS), "--firmware", "micropython", "--log", str(log)]) == 0
+    out = capsys.readouterr().out
+    assert "firmware: micropython" in out
+    assert "1 of 1 order reached (all reached)" in out
+    assert f"wrote {log} (" in out
+    frames = len(log.read_text().splitlines())
+    assert main(["sim", str(CROSS_ROOMS), "--log", str(tmp_path / "in.log")]) == 0
+    assert (tmp_path / "in.log").read_bytes() == log.read_bytes()
+    assert f"({frames} frames)" in capsys.readouterr().out
+
+
+def test_bengala_sim_says_when_the_firmware_fails(tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str],
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """Status 3 and one line naming the failure, then the firmware's stderr, indented."""
+    import sim.runner
+
+    fake = tmp_path / "micropython"
+    fake.write_text("#!/bin/sh\necho 'Traceback (most recent call last):' >&2\n"
+                    "echo 'MemoryError: memory allocation failed' >&2\nexit 1\n")
+    fake.chmod(0o755)
+    monkeypatch.setattr(sim.runner, "find_micropython", lambda: str(fake))
+    rc = main(["sim", str(LAB_OBSTACLES), "--firmware", "micropython"])
+    out, err = capsys.readouterr()
+    assert rc == 3
+    first, *rest = err.strip().splitlines()
+    assert first.startswith("bengala: sim: the firmware process (")
+    assert "exited with status 1, waiting for the start of order 0 before the first SYNC" in first
+    assert rest == ["  Traceback (most recent call last):",
+                    "  MemoryError: memory allocation failed"]
