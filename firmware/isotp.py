@@ -8,7 +8,8 @@ no clock: a HAL hands it each frame with ``on_frame(can_id, data, now)``, calls 
 after the frames of a pass (and whenever time has gone by), and sends the outbox
 ``tx_id[k], tx_buf[k][:tx_len[k]]`` for ``k < tx_n`` that ``poll`` filled. ``now`` is a tick
 count of the caller's choosing (``time.ticks_ms()``, a count of SYNC periods, a test's clock),
-``tick_us`` microseconds a tick; it may wrap at 2**30 as MicroPython's ticks do. Nothing in
+``tick_us`` microseconds a tick; it may wrap at 2**30 (MicroPython's ticks on a 32-bit
+port), or at any multiple of 2**30, or not at all. Nothing in
 ``on_frame``, ``poll``, ``send`` or ``release`` allocates (tested under ``heap_lock``).
 
 Receiving: a SF, or a FF answered by a FC ContinueToSend with the endpoint's block size ``bs``
@@ -20,9 +21,10 @@ A FF arriving while the buffer is still held is answered with FC Wait, again eve
 Overflow, ``ERR_WFT_OVRN``). A FF longer than the buffer is answered with FC Overflow
 (``ERR_BUFFER_OVFLW``). A wrong sequence number or a CF later than ``n_cr`` ticks ends the
 reception (``ERR_WRONG_SN``, ``ERR_TIMEOUT_CR``); a new SF or FF during a reception ends it and
-is itself received (``ERR_UNEXP_PDU``, ISO 15765-2 9.8.3). Padding: frames may be padded
-(any byte) or not; what lies past a frame's content is ignored. Frames too short for what
-they announce are ignored (``ERR_BAD_FRAME``), as are stray CFs and FCs.
+is itself received (``ERR_UNEXP_PDU``, as ISO 15765-2 handles an unexpected N_PDU). Padding:
+frames may be padded (any byte) or not; what lies past a frame's content is ignored. Frames
+too short for what they announce are ignored and reported (``ERR_BAD_FRAME``); stray CFs (no
+reception in progress) and stray FCs (no FC awaited) are ignored silently.
 
 Sending: ``send(buf, n, now)`` queues ``buf[:n]`` (the caller keeps it unchanged until
 ``tx_busy`` is 0): a SF up to 7 bytes, else a FF, then CFs as the peer's FC allows (its
@@ -359,7 +361,7 @@ class Endpoint:
 
     def _gap(self, st):
         """Ticks between two CFs for the STmin byte ``st``. Reserved values count as 127 ms
-        (ISO 15765-2); one tick is added to a non-zero gap because ``now`` may step right
+        (the longest, as ISO 15765-2 asks); one tick is added to a non-zero gap because ``now`` may step right
         after a CF went out."""
         if st <= 0x7F:
             us = st * 1000

@@ -5,7 +5,7 @@ firmware endpoint (driven by :class:`FwNode`, the HAL a board would have) sit on
 buses joined by a :class:`Relay`, which counts and timestamps every frame and can drop,
 duplicate, reorder or alter one on its way. What is checked:
 
-1. frames by hand (the byte layouts of ISO 15765-2 9.6, written out in each test);
+1. frames by hand (ISO 15765-2's byte layouts, written out in each test);
 2. can-isotp sends messages of 1..4095 bytes to the firmware, which sets BS and STmin: every
    byte arrives, the firmware's FC carry its BS/STmin and come after each block, and the peer's
    CFs keep the STmin; the firmware sends to can-isotp's receiver and keeps *its* BS/STmin;
@@ -20,7 +20,13 @@ duplicate, reorder or alter one on its way. What is checked:
 5. under the real MicroPython: a recorded session replayed gives the same frames, messages and
    error codes as under CPython and as live, also with every call under ``heap_lock``;
 6. host/upload_can.py: bus URLs, the transport's send/recv with the firmware at the other end
-   (can-isotp in its threads), its errors, and ``bus_cost`` against counted frames.
+   (can-isotp in its threads), its errors, and ``bus_cost`` against counted frames;
+7. host/upload.py's upload session over that transport into the AGV's station
+   (firmware/link_serial.py): in one process, also with a CF lost and one repeated, and across
+   processes through the socketcand hub (host/bus.py) to the firmware under MicroPython.
+
+(The transport's tests, 6 and 7, would sit in tests/host/ by the tree; they share this file's
+firmware node and relay.)
 """
 
 from __future__ import annotations
@@ -383,7 +389,7 @@ def test_sender_block_size_and_n_bs() -> None:
 
 
 def test_receiver_restarts_on_new_first_or_single_frame() -> None:
-    # ISO 15765-2 9.8.3: a FF or SF during a reception ends it (N_UNEXP_PDU) and starts anew
+    # ISO 15765-2: a FF or SF during a reception ends it (N_UNEXP_PDU) and starts anew
     ep = T.Endpoint(HOST_ID, AGV_ID)
     a = bytes(range(30))
     b = bytes(range(50, 70))
