@@ -2,7 +2,7 @@
 
 A :class:`CanTransport` moves whole messages (up to 4095 bytes each) between the host and the
 AGV's ISO-TP endpoint (firmware/isotp.py) with can-isotp, on the id pair
-``shared.protocol.ISOTP_HOST_TO_AGV_ID`` (0x6F0) / ``ISOTP_AGV_TO_HOST_ID`` (0x6F8). It has
+``shared.protocol.ISOTP_HOST_TO_AGV_ID`` (0x7C0) / ``ISOTP_AGV_TO_HOST_ID`` (0x7C8). It has
 what a transport-independent session needs, ``send(bytes)``, ``recv(timeout) -> bytes |
 None`` and ``max_payload`` (4093: a link message's payload after its 2-byte header), so the
 upload session (hello, upload begin / chunk / commit, status, ack / nack) runs over it

@@ -28,8 +28,8 @@ HEARTBEAT_PLANNER  0x701   4    0: state [u8: 1 operational, 2 safe stop];
 HEARTBEAT_DRIVE    0x702   4    1: cause [CAUSE_* bits, u8]; 2: counter [u8, 0..15];
 HEARTBEAT_IR       0x703   4    3: crc [CRC-8 SAE J1850 over bytes 0..2 and the node's
                                 data id 0x70 + node id]
-ISOTP_HOST_TO_AGV  0x6F0   8    ISO-TP (ISO 15765-2) PCI + data, padded with 0xCC
-ISOTP_AGV_TO_HOST  0x6F8   8    (firmware/isotp.py, docs/isotp.md): table uploads
+ISOTP_HOST_TO_AGV  0x7C0   8    ISO-TP (ISO 15765-2) PCI + data, padded with 0xCC
+ISOTP_AGV_TO_HOST  0x7C8   8    (firmware/isotp.py, docs/isotp.md): table uploads
 =================  ======  ===  =====================================================
 
 Node ids (CANopen style: heartbeat id = 0x700 + node id): planner 1, drive 2, IR stick 3.
@@ -55,8 +55,9 @@ HB_BASE_ID = const(0x700)           # HEARTBEAT of node n: 0x700 + n
 HB_PLANNER_ID = const(0x701)
 HB_DRIVE_ID = const(0x702)
 HB_IR_ID = const(0x703)
-ISOTP_HOST_TO_AGV_ID = const(0x6F0)     # the table-upload link (docs/isotp.md); low priority
-ISOTP_AGV_TO_HOST_ID = const(0x6F8)
+ISOTP_HOST_TO_AGV_ID = const(0x7C0)     # the table-upload link (docs/isotp.md): the lowest
+#                                         priority on the bus, below every control frame
+ISOTP_AGV_TO_HOST_ID = const(0x7C8)
 
 SYNC_LEN = const(1)
 FRAME_LEN = const(8)

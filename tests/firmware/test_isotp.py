@@ -956,7 +956,7 @@ def test_the_recorded_session_covers_the_cases(session) -> None:
     codes = [ln for ln in link.fw.outputs if ln[0] in "et"]
     assert codes == ["t 0", "e %d" % T.ERR_WRONG_SN, "e %d" % T.ERR_BUFFER_OVFLW,
                      "e %d" % T.ERR_TIMEOUT_CR, "t %d" % T.ERR_TIMEOUT_BS]
-    fcs = [ln.split()[2][:2] for ln in link.fw.outputs if ln.startswith("o 6f8 3")]
+    fcs = [ln.split()[2][:2] for ln in link.fw.outputs if ln.startswith("o %03x 3" % AGV_ID)]
     assert "31" in fcs and "32" in fcs and fcs.count("30") > 5
 
 
