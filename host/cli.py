@@ -7,7 +7,7 @@ Subcommands::
     bengala sim SCENARIO [--json FILE] [--plot FILE] [--log FILE]     run a scenario
     bengala plot field FLOORPLAN [--room ID] [--door ID] -o DIR       figures of F0 (Figs. 5, 6)
     bengala route FLOORPLAN --from ROOM:X,Y --to ROOM:X,Y [--plot F]  the door sequence
-    bengala upload IMAGE --serial PORT [--baud N]                     send tables to the AGV
+    bengala upload IMAGE --serial PORT | --can URL                    send tables to the AGV
     bengala bus [--port N] [--host ADDR]                              a virtual CAN bus hub
 
 Exit status: 0 success; 1 a simulation in which some order was not reached; 2 a user error
@@ -630,12 +630,15 @@ def _cmd_plot_field(a: argparse.Namespace) -> int:
 #: Accepted ranges of the upload options: a chunk is at most what one serial frame carries
 #: (shared/link.py); more than 16 chunks in flight would overrun a board's UART buffer.
 CHUNK_RANGE = (16, 1024)
+CAN_CHUNK_RANGE = (16, 4089)       # over ISO-TP: one 4095-byte message less the chunk header
 WINDOW_RANGE = (1, 16)
 TIMEOUT_RANGE = (0.05, 60.0)
 
 
 def _check_upload_options(a: argparse.Namespace) -> None:
-    _check_range("--chunk", a.chunk, *CHUNK_RANGE, unit="bytes")
+    if a.chunk is None:
+        a.chunk = CAN_CHUNK_RANGE[1] if a.can else CHUNK_RANGE[1]
+    _check_range("--chunk", a.chunk, *(CAN_CHUNK_RANGE if a.can else CHUNK_RANGE), unit="bytes")
     _check_range("--window", a.window, *WINDOW_RANGE)
     _check_range("--timeout", a.timeout, *TIMEOUT_RANGE, unit="s")
     if a.baud <= 0:
@@ -727,8 +730,10 @@ def _cmd_upload(a: argparse.Namespace) -> int:
     """Send a table image to the AGV; exit 0 when it is active, 1 when not."""
     _check_upload_options(a)
     buf, img = _upload_image(a.image)
-    if not a.serial:
-        raise UsageError("upload: say which link to use: --serial PORT")
+    if bool(a.serial) == bool(a.can):
+        raise UsageError("upload: say which link to use: --serial PORT or --can URL (one)")
+    if a.can:
+        return _upload_can(a, buf, img)
     import serial  # type: ignore[import-untyped]
 
     from host.upload import BITS_PER_BYTE, SerialTransport, UploadSession
@@ -749,6 +754,33 @@ def _cmd_upload(a: argparse.Namespace) -> int:
                   + f"; {wire:.1f} s on a {a.baud} baud 8N1 line, "
                   f"{100 * len(buf) / (t.tx_bytes + t.rx_bytes):.1f} % of it image bytes")
     return 0 if result is not None else 1
+
+
+def _upload_can(a: argparse.Namespace, buf: bytes, img: Any) -> int:
+    """``bengala upload --can URL``: the same session over ISO-TP (docs/isotp.md)."""
+    from host.upload import UploadSession
+    from host.upload_can import bus_cost, open_transport
+
+    try:
+        transport = open_transport(a.can)
+    except (ValueError, OSError, can_errors()) as e:
+        raise UsageError(f"{a.can}: --can: cannot open the bus: {e}") from None
+    with transport as t:
+        result = run_upload(UploadSession(t, timeout_s=a.timeout), a.can, a.image, buf, img, a)
+    if result is not None and not result.already_active:
+        from shared import link as L
+
+        cost = bus_cost(min(a.chunk, len(buf) - off) + L.HEADER_LEN + L.CHUNK_HEADER
+                        for off in range(0, len(buf), a.chunk))
+        print(f"bus: the image's chunks took {cost.frames} CAN frames ({cost.flow_control} flow "
+              f"control): {cost.seconds():.1f} s of a 500 kbit/s bus with no other traffic")
+    return 0 if result is not None else 1
+
+
+def can_errors() -> type[Exception]:
+    import can
+
+    return can.CanError
 
 
 # ----------------------------------------------------------------------------------------------
@@ -887,11 +919,16 @@ def build_parser() -> argparse.ArgumentParser:
     upload.add_argument("image", metavar="IMAGE", help="table image file (bengala tables build)")
     upload.add_argument("--serial", metavar="PORT",
                         help="the serial port of the AGV's radio modem, e.g. /dev/ttyUSB0")
+    upload.add_argument("--can", metavar="URL",
+                        help="the CAN bus, ISO-TP to the planner: socketcand://HOST:PORT/CHANNEL "
+                             "(a hub: bengala bus), or INTERFACE://CHANNEL of python-can")
     upload.add_argument("--baud", type=int, default=115200, metavar="N",
                         help="serial speed [bit/s] (default 115200)")
-    upload.add_argument("--chunk", type=int, default=1024, metavar="BYTES",
-                        help=f"image bytes per message, {CHUNK_RANGE[0]} to {CHUNK_RANGE[1]} "
-                             "(default 1024)")
+    upload.add_argument("--chunk", type=int, default=None, metavar="BYTES",
+                        help=f"image bytes per message: serial {CHUNK_RANGE[0]} to "
+                             f"{CHUNK_RANGE[1]} (default {CHUNK_RANGE[1]}), CAN "
+                             f"{CAN_CHUNK_RANGE[0]} to {CAN_CHUNK_RANGE[1]} (default "
+                             f"{CAN_CHUNK_RANGE[1]}: one full ISO-TP message)")
     upload.add_argument("--window", type=int, default=4, metavar="N",
                         help=f"chunks in flight before an acknowledgement, {WINDOW_RANGE[0]} "
                              f"to {WINDOW_RANGE[1]} (default 4)")
