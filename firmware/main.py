@@ -20,6 +20,10 @@ CONFIG is a text file, one item a line, fields separated by spaces, integers in 
     door DOOR                   an order: leave the room the AGV is in through door DOOR
     goto ROOM X_MM Y_MM         an order: the point (x, y) [mm] of room ROOM, room-local
     console 0|1                 read commands on stdin (1, the default) or not
+    heaplock 0|1                MicroPython: serve the bus under micropython.heap_lock()
+                                (1: a test that receiving, parsing, stepping and sending
+                                allocate nothing; the heap opens only for console lines;
+                                a re-plan after a blocked door allocates by design)
 
 The orders (door and goto lines, indices into the image's rooms and doors) are the mission, in
 file order. The first starts at once; each next one when the console says ``next``. That is
@@ -46,12 +50,19 @@ frames has the line)::
     bye REASON                                  exiting: quit, console closed, hub closed
     ? TEXT                                      a console command it does not know
 
-Memory: the console lines and the poll results allocate; they are rare (orders, hand-overs,
-charges) or outside the planner. The planner's on_frame and step do not (hal_socketcand.py).
+Memory: serving the bus - reading, parsing, on_frame, step, formatting and writing the
+outbox - allocates nothing (``heaplock 1`` proves it, tests/sim/test_processes.py); the
+console lines (rare: orders, hand-overs, charges, re-plans), the poll results and the
+order starts (the route search) do.
 """
 
 import select
 import sys
+
+try:
+    import micropython
+except ImportError:  # CPython
+    micropython = None
 
 from firmware.config import Config
 from firmware.hal_socketcand import CanHal, SocketcandBus
@@ -59,11 +70,20 @@ from firmware.planner import OK, Planner
 from shared.tableformat import Image
 
 _POLL_MS = 1000             # poll wakes this often even when nothing happens
+_LOCKED = [0]               # 1 while the bus is served under micropython.heap_lock()
 
 
 def say(line):
     sys.stdout.write(line + "\n")
     sys.stdout.flush()
+
+
+def _unlock():
+    """Let the heap allocate (for a console line); :return: 1 if it was locked."""
+    if _LOCKED[0]:
+        micropython.heap_unlock()
+        return 1
+    return 0
 
 
 class Settings:
@@ -78,6 +98,7 @@ class Settings:
         self.cfg = Config()
         self.orders = []            # ("door", door) or ("goto", room, x_mm, y_mm)
         self.console = 1
+        self.heaplock = 0
         with open(path) as f:
             k = 0
             for line in f:
@@ -111,6 +132,10 @@ class Settings:
             self.orders.append(("goto", int(p[1]), int(p[2]), int(p[3])))
         elif key == "console" and len(p) == 2:
             self.console = int(p[1])
+        elif key == "heaplock" and len(p) == 2:
+            self.heaplock = int(p[1])
+            if self.heaplock and micropython is None:
+                raise ValueError("heaplock needs MicroPython")
         else:
             raise ValueError("unknown item")
 
@@ -146,7 +171,17 @@ class Mission:
         return True
 
     def after_step(self):
-        """Report what the step changed (called before its frames are sent)."""
+        """Report what the step changed (called before its frames are sent). Compares
+        integers only, so an ordinary step allocates nothing here either."""
+        p = self.planner
+        if (p.charges_added != self.added or p.room != self.room
+                or p.replans != self.replans):
+            relock = _unlock()
+            self._report()
+            if relock:
+                micropython.heap_lock()
+
+    def _report(self):
         p = self.planner
         if p.charges_added != self.added:
             new = p.charges_added - self.added
@@ -203,7 +238,16 @@ def run(settings, planner):
             for ev in poller.poll(_POLL_MS):
                 o = ev[0]
                 if o is bus.sock or o == bus_fd:        # MicroPython: the object; CPython: fd
-                    if hal.service() < 0:
+                    if settings.heaplock:
+                        micropython.heap_lock()
+                        _LOCKED[0] = 1
+                    try:
+                        n = hal.service()
+                    finally:
+                        if settings.heaplock:
+                            _LOCKED[0] = 0
+                            micropython.heap_unlock()
+                    if n < 0:
                         return "hub closed"
                     continue
                 line = sys.stdin.readline()

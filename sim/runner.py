@@ -354,11 +354,14 @@ def _mission(scn: Scenario) -> list[tuple]:
 # has died, or after FIRMWARE_TIMEOUT_S. The order of frames on the bus is the order of
 # events, hence the same as in process: SYNC first, the drive's before the stick's (the stick
 # answers only once the drive's frames have passed the hub), the firmware's last (it steps
-# only when SYNC, DRIVE_STATUS and IR_RANGES are in) and all in one write (the hub forwards a
-# read in one write). What the runner reads of the planner comes from the bus (state, pose
-# [cm] and heading from PLANNER_STATUS; the safe-stop cause from the planner's HEARTBEAT) and
-# from the firmware's console (orders started, rooms entered, charges added, re-plans; see
-# firmware/main.py), which it writes before the step's frames.
+# when SYNC, DRIVE_STATUS and IR_RANGES are in). Each node's frames of a period go out in one
+# write (``_Inbox.release``; the firmware's HAL writes its outbox at once) and the hub
+# forwards what it read in one write, so a receiver has a node's frames together: the
+# firmware, which steps on everything it has read, gets the stick's heartbeat with its
+# ranges, before the step, as in process. What the runner reads of the planner comes from the
+# bus (state, pose [cm] and heading from PLANNER_STATUS; the safe-stop cause from the
+# planner's HEARTBEAT) and from the firmware's console (orders started, rooms entered,
+# charges added, re-plans; see firmware/main.py), which it writes before the step's frames.
 
 FIRMWARES = ("cpython", "micropython")
 FIRMWARE_TIMEOUT_S = 10.0    # the firmware answers a SYNC, or an order, within this [s]
@@ -422,6 +425,8 @@ class _Inbox:
         forwards it in one write too, and a receiver has the burst together (the firmware
         steps on what it has, so the stick's heartbeat must come with its ranges)."""
         held, self.held = self.held or [], None
+        # python-can has no call for a burst: its socketcand bus's own _tcp_send writes the
+        # lines at once (another version without it: one write per frame, still in order)
         if len(held) > 1 and hasattr(self.bus, "_tcp_send"):
             from can.interfaces.socketcand.socketcand import (
                 convert_can_message_to_ascii_message as text)
@@ -496,6 +501,10 @@ class FirmwareProcess:
     :raises FirmwareError: no such firmware
     """
 
+    #: serve the bus under micropython.heap_lock() (firmware/main.py's ``heaplock``): a test
+    #: that the firmware's HAL and planner allocate nothing in a step
+    heap_lock = False
+
     def __init__(self, firmware: str, img: Image, cfg, orders: list[tuple],
                  timeout_s: float = FIRMWARE_TIMEOUT_S) -> None:
         exe = find_micropython() if firmware == "micropython" else None
@@ -518,7 +527,7 @@ class FirmwareProcess:
         self.cause = 0
         self.odo = _Odometry()
         self.field = _Charges(cfg.max_charges)
-        self.lines: list[str] = []          # console lines it did not need (for errors)
+        self.lines: deque[str] = deque(maxlen=20)   # the last console lines it did not take
         self._pose = (0, 0, 0, -1)
         self._next = 0                      # the order main.py starts next
         self._periods = 0                   # SYNCs exchanged
@@ -620,6 +629,8 @@ class FirmwareProcess:
         lines += [f"cfg {k} {v}" for k, v in sorted(vars(self.cfg).items())]
         lines += [" ".join(str(w) for w in o) for o in self.orders]
         lines.append("console 1")
+        if self.heap_lock:
+            lines.append("heaplock 1")
         (d / "main.cfg").write_text("\n".join(lines) + "\n")
         self._err = open(d / "stderr.txt", "w+b")            # noqa: SIM115 - closed in close()
         env = dict(os.environ, MICROPYPATH=str(ROOT))
@@ -724,6 +735,8 @@ class FirmwareProcess:
         when = (f"in control period {k} (t = {k * self.period_s:.2f} s)" if k >= 0
                 else "before the first SYNC")
         msg = f"{head}, waiting for {what} {when}"
+        if self.lines:
+            msg += "; its console's last lines: " + " | ".join(self.lines)
         err = self._stderr()
         raise FirmwareError(msg + (f"; its stderr:\n{err}" if err else "; nothing on stderr"))
 

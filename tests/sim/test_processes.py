@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -161,6 +162,20 @@ def test_the_log_of_a_run_across_processes_is_a_candump_file(runs, tmp_path: Pat
     assert got == [(m.arbitration_id, bytes(m.data)) for m in msgs[:400]]
 
 
+def test_serving_the_bus_allocates_nothing(runs, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The cross-room run again, with firmware/main.py serving the bus under
+    micropython.heap_lock() (``heaplock 1``): receiving and parsing the frames, the planner's
+    on_frame and step through both hand-overs and the charges, formatting and writing the
+    outbox allocate nothing (a MemoryError would end the run), and it is still the same run."""
+    from sim.runner import FirmwareProcess
+
+    r = runs("cross-rooms")
+    monkeypatch.setattr(FirmwareProcess, "heap_lock", True)
+    b = run_scenario(r.scn, firmware="micropython")
+    assert np.array_equal(b.trajectory, r.inproc.trajectory)
+    assert b.as_dict() == r.inproc.as_dict()
+
+
 def _firmware_children() -> list[int]:
     """This process's children that run firmware/main.py (the one the runner started)."""
     me = os.getpid()
@@ -247,3 +262,69 @@ def test_bengala_sim_says_when_the_firmware_fails(tmp_path: Path,
     assert "exited with status 1, waiting for the start of order 0 before the first SYNC" in first
     assert rest == ["  Traceback (most recent call last):",
                     "  MemoryError: memory allocation failed"]
+
+
+# ----------------------------------------------------------------------------------------------
+# firmware/main.py on its own
+
+@pytest.fixture(scope="module")
+def lab_image(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from host.floorplan import load_floorplan
+
+    path = tmp_path_factory.mktemp("main") / "lab.tables"
+    path.write_bytes(build_image(load_floorplan(ROOT / "examples" / "lab.toml")))
+    return path
+
+
+def _main(exe: str, cfg: Path) -> subprocess.Popen:
+    return subprocess.Popen([exe, str(ROOT / "firmware" / "main.py"), str(cfg)],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                            env=dict(os.environ, MICROPYPATH=str(ROOT)))
+
+
+@pytest.mark.parametrize("how", ["quit", "console closed", "hub closed"])
+def test_main_exits_cleanly_when_told_or_when_the_hub_goes(micropython: str, lab_image: Path,
+                                                           tmp_path: Path, how: str) -> None:
+    with Hub(port=0) as hub:
+        cfg = tmp_path / "main.cfg"
+        cfg.write_text(f"image {lab_image}\nhub {hub.host} {hub.port} agv0\n"
+                       "pose 1000000 3000000 0 0\ndoor 0\n")
+        p = _main(micropython, cfg)
+        try:
+            assert p.stdout is not None and p.stdin is not None
+            assert p.stdout.readline().split() == ["order", "0", "0", "1", "0", "0"]
+            assert p.stdout.readline().strip() == "ready"
+            assert [c[1:] for c in hub.clients] == [("agv0", "raw")]
+            if how == "hub closed":
+                hub.stop()
+                p.wait(timeout=TIMEOUT_S)        # before communicate() closes the console
+            # communicate() closes the console after writing: "console closed" says nothing
+            text = "next\nhello\nquit\n" if how == "quit" else ""
+            out, err = p.communicate(text, timeout=TIMEOUT_S)
+        finally:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    assert p.returncode == 0, err
+    assert out.splitlines()[-1] == "bye " + how
+    if how == "quit":                    # the mission had one order; a command it does not know
+        assert out.splitlines()[:2] == ["order 1 none", "? hello"]
+
+
+def test_main_refuses_a_bad_config_or_a_missing_bus(micropython: str, lab_image: Path,
+                                                    tmp_path: Path) -> None:
+    cfg = tmp_path / "main.cfg"
+    cfg.write_text(f"image {lab_image}\ncfg no_such_setting 1\n")
+    p = _main(micropython, cfg)
+    out, err = p.communicate(timeout=TIMEOUT_S)
+    assert p.returncode == 2
+    assert f"{cfg} line 2: cfg no_such_setting 1" in err
+    with socket.socket() as s:           # a port with nobody listening
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    cfg.write_text(f"image {lab_image}\nhub 127.0.0.1 {port} agv0\npose 1000000 3000000 0 0\n")
+    p = _main(micropython, cfg)
+    out, err = p.communicate(timeout=TIMEOUT_S)
+    assert p.returncode == 1
+    assert f"main.py: 127.0.0.1:{port} agv0:" in err
