@@ -72,7 +72,7 @@ MAX_CHANNEL = 16
 _UNSUPPORTED = frozenset((b"add", b"update", b"delete", b"sendrtr", b"filter", b"muxfilter",
                           b"subscribe", b"unsubscribe", b"controlmode", b"isotpmode",
                           b"isotpconf", b"sendpdu", b"statistics", b"fdsend"))
-_HEX_DIGITS = frozenset(b"0123456789abcdefABCDEF")
+_HEX_DIGITS = b"0123456789abcdefABCDEF"
 _NO_BUS, _BCM, _RAW = "no bus", "bcm", "raw"
 
 #: ``on_event(kind, peer, detail)``: kind is one of "listening", "joined", "opened", "rawmode",
@@ -415,7 +415,7 @@ class Hub:
 
 def _hex(word: bytes, digits: int) -> int | None:
     """``word`` as a number of at most ``digits`` hex digits, else None."""
-    if not 1 <= len(word) <= digits or not all(ch in _HEX_DIGITS for ch in word):
+    if not 1 <= len(word) <= digits or word.strip(_HEX_DIGITS):     # not only hex digits
         return None
     return int(word, 16)
 
