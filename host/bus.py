@@ -133,7 +133,7 @@ class Hub:
         try:
             ls.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             ls.bind((self.host, self.port))
-            ls.listen(16)
+            ls.listen(socket.SOMAXCONN)
         except OSError:
             ls.close()
             raise

@@ -179,9 +179,14 @@ def test_serving_the_bus_allocates_nothing(runs, monkeypatch: pytest.MonkeyPatch
 def _firmware_children() -> list[int]:
     """This process's children that run firmware/main.py (the one the runner started)."""
     me = os.getpid()
-    kids = Path(f"/proc/{me}/task/{me}/children").read_text().split()
-    return [int(k) for k in kids
-            if b"firmware/main.py" in Path(f"/proc/{k}/cmdline").read_bytes()]
+    out = []
+    for k in Path(f"/proc/{me}/task/{me}/children").read_text().split():
+        try:
+            if b"firmware/main.py" in Path(f"/proc/{k}/cmdline").read_bytes():
+                out.append(int(k))
+        except OSError:                  # it ended meanwhile
+            pass
+    return out
 
 
 def test_a_firmware_killed_mid_run_ends_the_run_at_once_and_says_so() -> None:
