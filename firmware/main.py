@@ -24,12 +24,27 @@ CONFIG is a text file, one item a line, fields separated by spaces, integers in 
                                 (1: a test that receiving, parsing, stepping and sending
                                 allocate nothing; the heap opens only for console lines;
                                 a re-plan after a blocked door allocates by design)
+    link isotp 1|0              serve the link (shared/link.py: hello, upload, order,
+                                cancel) over ISO-TP on the bus (1, the default) or not
+    slot_bytes N                each of the link's two RAM slots [bytes] (default 393216,
+                                the office image fits; never less than the image loaded)
 
 The orders (door and goto lines, indices into the image's rooms and doors) are the mission, in
 file order. The first starts at once; each next one when the console says ``next``. That is
 the simulator's job (sim/runner.py): it starts the next order at the very period it does in
 process, once it has seen the body at rest and the order reached, which only the simulator's
 ground truth knows. A standalone run takes ``next`` from whoever types it.
+
+The link (``link isotp 1``): an ISO-TP endpoint (firmware/isotp.py) on the ids
+shared.protocol.ISOTP_HOST_TO_AGV_ID (in) / ISOTP_AGV_TO_HOST_ID (out) and a station
+(firmware/link_serial.py) over two RAM slots (firmware/slots.py), the image loaded in slot 0.
+Frames on the host's id go to the endpoint (its clock: time.ticks_ms, so it needs no SYNC on
+the bus: ``bengala upload IMAGE --can socketcand://HOST:PORT/CHANNEL`` works on a standalone
+firmware), every other frame to the planner as before; each complete message goes to the
+station, its reply back over ISO-TP. It sends nothing unless spoken to, so a run is the same
+with the link on or off. After a commit the loop drives the station's new planner (rebuilt on
+the new tables where the old one was; the room found again in them); the orders still to
+come are indices into the new image. A commit while an order is driven is refused (NACK busy).
 
 Console commands (stdin, one a line): ``next``, ``quit``. Console output (stdout, one line per
 event, written before the frames of the step it reports are sent, so a reader that has the
@@ -47,13 +62,18 @@ frames has the line)::
                                                 table origin (OX, OY) [um], strength
                                                 BM * 2**BE
     replan STEP REPLANS [DOOR...]               the route was searched again without these doors
+    image CRC SIZE ROOM                         the link switched the tables to the image of
+                                                CRC-32 CRC (hex), SIZE bytes; the AGV is in
+                                                room ROOM of it (-1: none)
     bye REASON                                  exiting: quit, console closed, hub closed
     ? TEXT                                      a console command it does not know
 
-Memory: serving the bus - reading, parsing, on_frame, step, formatting and writing the
-outbox - allocates nothing (``heaplock 1`` proves it, tests/sim/test_processes.py); the
-console lines (rare: orders, hand-overs, charges, re-plans), the poll results and the
-order starts (the route search) do.
+Memory: serving the bus - reading, parsing, on_frame (the planner's and the ISO-TP
+endpoint's), step, polling the endpoint, formatting and writing the outbox - allocates
+nothing (``heaplock 1`` proves it: tests/sim/test_processes.py, and with an upload
+tests/host/test_upload_process.py); the console lines (rare: orders, hand-overs, charges,
+re-plans, switches), the poll results, the order starts (the route search) and the link's
+messages (the station, outside the heap lock) do.
 """
 
 import select
@@ -66,11 +86,24 @@ except ImportError:  # CPython
 
 from firmware.config import Config
 from firmware.hal_socketcand import CanHal, SocketcandBus
+from firmware.isotp import AGV_TO_HOST_ID, HOST_TO_AGV_ID, Endpoint
+from firmware.link_serial import Station
 from firmware.planner import OK, Planner
+from firmware.slots import RamRegion, SlotError, Slots
+from shared import link as L
 from shared.tableformat import Image
+
+try:
+    from time import ticks_ms
+except ImportError:  # CPython
+    import time as _time
+
+    def ticks_ms():
+        return int(_time.monotonic() * 1000)
 
 _POLL_MS = 1000             # poll wakes this often even when nothing happens
 _LOCKED = [0]               # 1 while the bus is served under micropython.heap_lock()
+SLOT_BYTES = 393216         # the link's default slot size [bytes]: 384 KiB
 
 
 def say(line):
@@ -99,6 +132,8 @@ class Settings:
         self.orders = []            # ("door", door) or ("goto", room, x_mm, y_mm)
         self.console = 1
         self.heaplock = 0
+        self.link = 1               # serve the link over ISO-TP
+        self.slot_bytes = SLOT_BYTES
         with open(path) as f:
             k = 0
             for line in f:
@@ -136,6 +171,10 @@ class Settings:
             self.heaplock = int(p[1])
             if self.heaplock and micropython is None:
                 raise ValueError("heaplock needs MicroPython")
+        elif key == "link" and len(p) == 3 and p[1] == "isotp":
+            self.link = int(p[2])
+        elif key == "slot_bytes" and len(p) == 2:
+            self.slot_bytes = int(p[1])
         else:
             raise ValueError("unknown item")
 
@@ -208,24 +247,104 @@ def _doors(doors):
 
 
 def load(settings):
-    """The planner of the settings, posed. :raises OSError, ValueError: a bad image"""
+    """The planner of the settings, posed, and the link (None: ``link isotp 0``).
+
+    :raises OSError, ValueError: a bad image"""
     try:
         with open(settings.image, "rb") as f:
-            image = Image(f.read())
+            data = f.read()
     except OSError as e:
         raise OSError("%s: %s" % (settings.image, e))
-    planner = Planner(image, settings.cfg)
+    planner = Planner(Image(data), settings.cfg)
     x, y, th, room = settings.pose
     planner.set_pose(x, y, th, room)
-    return planner
+    link = Link(planner, data, settings) if settings.link else None
+    return planner, link
 
 
-def run(settings, planner):
-    """Join the bus and serve it. :return: why it stopped"""
+class Link:
+    """The link over ISO-TP: an endpoint, a station over two RAM slots (the loaded image
+    active in slot 0, ``planner`` its planner), the replies waiting to be sent."""
+
+    def __init__(self, planner, data, settings):
+        n = max(settings.slot_bytes, len(data))
+        cfg = settings.cfg
+        self.slots = Slots([RamRegion(n), RamRegion(n)], cfg.radius_mm)
+        self.station = Station(self.slots, cfg, max_payload=L.MAX_PAYLOAD_ISOTP)
+        try:
+            self.slots.install(0, data)
+        except SlotError as e:
+            raise ValueError("%s: %s" % (settings.image, e.text))
+        self.station.planner = planner          # the loop's, posed
+        self.ep = Endpoint(HOST_TO_AGV_ID, AGV_TO_HOST_ID, tick_us=1000)
+        self.replies = []
+        self.bus = None
+
+    def pump(self):
+        """Poll the endpoint (timeouts, flow control, the next frames of a reply) and send its
+        outbox. Allocates nothing. :return: True while a reply is being sent"""
+        ep = self.ep
+        ep.poll(ticks_ms())
+        if ep.tx_n:
+            bus = self.bus
+            for k in range(ep.tx_n):
+                bus.put(ep.tx_id[k], ep.tx_buf[k], ep.tx_len[k])
+            bus.flush()
+        return ep.tx_busy or self.replies
+
+    def answer(self):
+        """Hand a complete message to the station and queue its reply (allocates)."""
+        ep = self.ep
+        if ep.rx_ready:
+            r = self.station.handle(bytes(ep.rx_buf[:ep.rx_n]))
+            ep.release()
+            if r is not None:
+                self.replies.append(r)
+        if self.replies and not ep.tx_busy:
+            r = self.replies.pop(0)
+            ep.send(r, len(r), ticks_ms())
+
+
+class LinkHal(CanHal):
+    """CanHal with the link's frames (the host's ISO-TP id) to the endpoint instead."""
+
+    def __init__(self, bus, planner, after_step, ep):
+        self.ep = ep
+        self.rx_id = ep.rx_id
+        CanHal.__init__(self, bus, planner, after_step)
+
+    def on_frame(self, can_id, data):
+        if can_id == self.rx_id:
+            self.ep.on_frame(can_id, data, ticks_ms())
+        else:
+            CanHal.on_frame(self, can_id, data)
+
+
+def _switch(mission, hal, link):
+    """After a commit: the loop drives the station's new planner, where the old one was."""
+    old = hal.planner
+    p = link.station.planner
+    o = old.odo
+    p.set_pose(o.x_um, o.y_um, o.heading())
+    hal.planner = p
+    mission.planner = p
+    mission.room = p.room
+    mission.replans = p.replans
+    mission.added = p.charges_added
+    s = link.slots
+    say("image %08x %d %d" % (s.crc, s.size, p.room))
+
+
+def run(settings, planner, link=None):
+    """Join the bus and serve it (and the link, if any). :return: why it stopped"""
     bus = SocketcandBus(settings.host, settings.port, settings.channel)
     try:
         mission = Mission(planner, settings.orders)
-        hal = CanHal(bus, planner, mission.after_step)
+        if link is None:
+            hal = CanHal(bus, planner, mission.after_step)
+        else:
+            link.bus = bus
+            hal = LinkHal(bus, planner, mission.after_step, link.ep)
         if settings.orders:
             mission.start_next()
         say("ready")
@@ -234,8 +353,9 @@ def run(settings, planner):
         bus_fd = bus.sock.fileno()
         if settings.console:
             poller.register(sys.stdin, select.POLLIN)
+        wait_ms = _POLL_MS
         while True:
-            for ev in poller.poll(_POLL_MS):
+            for ev in poller.poll(wait_ms):
                 o = ev[0]
                 if o is bus.sock or o == bus_fd:        # MicroPython: the object; CPython: fd
                     if settings.heaplock:
@@ -260,6 +380,18 @@ def run(settings, planner):
                     mission.start_next()
                 elif cmd:
                     say("? " + cmd)
+            if link is not None:
+                link.answer()
+                if link.station.planner is not hal.planner:
+                    _switch(mission, hal, link)
+                if settings.heaplock:
+                    micropython.heap_lock()
+                try:
+                    busy = link.pump()
+                finally:
+                    if settings.heaplock:
+                        micropython.heap_unlock()
+                wait_ms = 1 if busy else _POLL_MS
     finally:
         bus.close()
 
@@ -270,12 +402,12 @@ def main(argv):
         return 2
     try:
         settings = Settings(argv[1])
-        planner = load(settings)
+        planner, link = load(settings)
     except (OSError, ValueError) as e:
         sys.stderr.write("main.py: %s\n" % e)
         return 2
     try:
-        why = run(settings, planner)
+        why = run(settings, planner, link)
     except OSError as e:
         sys.stderr.write("main.py: %s:%d %s: %s\n" % (settings.host, settings.port,
                                                       settings.channel, e))
