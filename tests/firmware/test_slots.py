@@ -10,8 +10,6 @@ message sequence gives the same replies, byte for byte, under the real MicroPyth
 
 from __future__ import annotations
 
-import os
-import shutil
 import struct
 import subprocess
 import sys
@@ -20,6 +18,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.mp import micropython_or_skip
 from firmware.config import Config
 from firmware.link_serial import FIRMWARE_VERSION, Station
 from firmware.slots import RamRegion, Slots, SlotError
@@ -431,13 +430,7 @@ print(hexlify(st.telemetry()).decode())
 
 
 def _micropython() -> str:
-    mp = shutil.which("micropython") or os.path.join(os.path.dirname(sys.executable),
-                                                     "micropython")
-    if not os.path.exists(mp):
-        if os.environ.get("CI"):
-            pytest.fail("micropython is not installed (make setup installs it)")
-        pytest.skip("micropython is not installed")
-    return mp
+    return micropython_or_skip()
 
 
 def test_micropython_station_gives_the_same_replies(tmp_path):

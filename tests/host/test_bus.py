@@ -27,6 +27,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import host.bus
+from tests.mp import micropython_or_skip
 from firmware.hal_socketcand import Parser, SocketcandBus
 from host.bus import Hub
 
@@ -304,18 +305,8 @@ def test_hal_client_under_cpython_talks_to_python_can(hub: Hub) -> None:
 
 
 def micropython_exe() -> str:
-    """The micropython unix port, on PATH or next to this Python (as test_micropython.py)."""
-    import shutil
-
-    exe = shutil.which("micropython")
-    beside = os.path.join(os.path.dirname(sys.executable), "micropython")
-    if exe is None and os.access(beside, os.X_OK):
-        exe = beside
-    if exe is None:
-        if os.environ.get("CI"):
-            pytest.fail("micropython is neither on PATH nor next to " + sys.executable)
-        pytest.skip("micropython is neither on PATH nor next to " + sys.executable)
-    return exe
+    """The micropython unix port (tests/mp.py)."""
+    return micropython_or_skip()
 
 
 # Under MicroPython: echo every frame back with id + 1 and the bytes reversed, until a frame

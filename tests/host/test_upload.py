@@ -19,10 +19,8 @@ from __future__ import annotations
 import os
 import random
 import select
-import shutil
 import struct
 import subprocess
-import sys
 import threading
 import time
 import tty
@@ -33,6 +31,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tests.mp import micropython_or_skip
 from firmware.config import Config
 from firmware.link_serial import PtyPort, SerialLink, Station, serve
 from firmware.slots import RamRegion, Slots
@@ -437,13 +436,7 @@ def test_radius_and_busy_errors(capsys, cable, cpython_agv, images, tmp_path):
 # ----------------------------------------------------------------------------------------------
 
 def _micropython() -> str:
-    mp = shutil.which("micropython") or os.path.join(os.path.dirname(sys.executable),
-                                                     "micropython")
-    if not os.path.exists(mp):
-        if os.environ.get("CI"):
-            pytest.fail("micropython is not installed (make setup installs it)")
-        pytest.skip("micropython is not installed")
-    return mp
+    return micropython_or_skip()
 
 
 @pytest.fixture

@@ -14,17 +14,17 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
+from tests.mp import micropython_or_skip
 from host.bus import Hub
 from host.cli import main
 from host.floorplan import load_floorplan
 from host.tables import build_image
 from host.upload import image_crc
-from sim.runner import find_micropython
+
 
 ROOT = Path(__file__).resolve().parents[2]
 TIMEOUT_S = 120
@@ -32,13 +32,7 @@ TIMEOUT_S = 120
 
 @pytest.fixture(scope="module")
 def micropython() -> str:
-    exe = find_micropython()
-    if exe is None:
-        why = "the micropython unix port is neither on PATH nor next to " + sys.executable
-        if os.environ.get("CI"):
-            pytest.fail(why)
-        pytest.skip(why)
-    return exe
+    return micropython_or_skip()
 
 
 @pytest.fixture(scope="module")

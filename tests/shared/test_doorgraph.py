@@ -8,8 +8,6 @@ counting."""
 
 import json
 import math
-import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -18,6 +16,7 @@ import networkx as nx
 import pytest
 from hypothesis import given, settings, strategies as st
 
+from tests.mp import micropython_or_skip
 from shared.doorgraph import door_edges, edge_weight, isqrt, rooms_along, route, shortest_path
 
 ROOT = Path(__file__).parents[2]
@@ -79,14 +78,8 @@ def test_blocked_edges_are_avoided(case, data):
         assert all({a, b} != {u, v} for a, b in zip(path, path[1:]))
 
 
-def _micropython():
-    mp = shutil.which("micropython") or os.path.join(os.path.dirname(sys.executable),
-                                                     "micropython")
-    if not os.path.exists(mp):
-        if os.environ.get("CI"):
-            pytest.fail("micropython is not installed (make setup installs it)")
-        pytest.skip("micropython is not installed")
-    return mp
+def _micropython() -> str:
+    return micropython_or_skip()
 
 
 @settings(max_examples=1)

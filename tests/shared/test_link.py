@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import binascii
 import json
-import os
-import shutil
 import struct
 import subprocess
 import sys
@@ -27,6 +25,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tests.mp import micropython_or_skip
 from shared import cobs
 from shared import link as L
 
@@ -382,13 +381,7 @@ def test_reason_texts():
 # ----------------------------------------------------------------------------------------------
 
 def _micropython() -> str:
-    mp = shutil.which("micropython") or os.path.join(os.path.dirname(sys.executable),
-                                                     "micropython")
-    if not os.path.exists(mp):
-        if os.environ.get("CI"):
-            pytest.fail("micropython is not installed (make setup installs it)")
-        pytest.skip("micropython is not installed")
-    return mp
+    return micropython_or_skip()
 
 
 _MP_SCRIPT = """

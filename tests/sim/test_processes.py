@@ -30,11 +30,12 @@ import can
 import numpy as np
 import pytest
 
+from tests.mp import micropython_or_skip
 from host.bus import Hub
 from host.cli import main
 from host.tables import build_image
 from shared import protocol as P
-from sim.runner import FirmwareError, find_micropython, run_scenario
+from sim.runner import FirmwareError, run_scenario
 from sim.scenario import PointOrder, load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -45,13 +46,7 @@ TIMEOUT_S = 120
 
 @pytest.fixture(scope="module", autouse=True)
 def micropython() -> str:
-    exe = find_micropython()
-    if exe is None:
-        why = "the micropython unix port is neither on PATH nor next to " + sys.executable
-        if os.environ.get("CI"):
-            pytest.fail(why)
-        pytest.skip(why)
-    return exe
+    return micropython_or_skip()
 
 
 def _orders_scenario():
