@@ -302,6 +302,11 @@ class Planner:
             a = u
         return n <= tol and a >= t.door_lo - tol and a <= t.door_hi + tol
 
+    def _off_walls(self, x_um, y_um):
+        """True when an obstacle point is not one of the room's known walls (it lies inside
+        the room shrunk by wall_tol)."""
+        return x_um > self.wx0 and x_um < self.wx1 and y_um > self.wy0 and y_um < self.wy1
+
     def _goal_mm(self, x_um, y_um):
         """Distance from the goal point [mm] (< 2**15 within any room of the image)."""
         dx = (x_um - self.goal_x_um) // 1000
@@ -382,10 +387,8 @@ class Planner:
             r = st.range_mm[i]
             if r < 0 or r > st.reach_mm:
                 continue
-            px = st.gx_um[i]
-            py = st.gy_um[i]
-            if px > self.wx0 and px < self.wx1 and py > self.wy0 and py < self.wy1:
-                added += self.field.add_charge(px, py, x_um, y_um, 1)
+            if self._off_walls(st.gx_um[i], st.gy_um[i]):
+                added += self.field.add_charge(st.gx_um[i], st.gy_um[i], x_um, y_um, 1)
         return added
 
     def step(self):
@@ -406,6 +409,7 @@ class Planner:
         th = odo.heading()
         st = self.stick
         st.sense(x, y, th)
+        gd = -1                                 # distance from the goal point [mm], once
         if self.state == P.STATE_DRIVING and self.phase != PH_GOAL:
             dw = self.door
             for i in range(st.n):
@@ -426,16 +430,14 @@ class Planner:
             if st.narrow:
                 # too narrow to pass: close the gap in the field, a charge in its middle
                 self.charges_added += self.field.add_charge(st.mx_um, st.my_um, x, y)
-            if st.hit:
-                px = st.px_um
-                py = st.py_um
-                if px > self.wx0 and px < self.wx1 and py > self.wy0 and py < self.wy1:
-                    self.charges_added += self.field.add_charge(px, py, x, y)
+            if st.hit and self._off_walls(st.px_um, st.py_um):
+                self.charges_added += self.field.add_charge(st.px_um, st.py_um, x, y)
             if self.stuck:
                 self.stuck = 0
                 self.charges_added += self._sweep(x, y)
             if self.phase == PH_GOAL:
-                if self._goal_mm(x, y) <= self.cfg.goal_mm:
+                gd = self._goal_mm(x, y)
+                if gd <= self.cfg.goal_mm:
                     self.state = P.STATE_ARRIVED
             elif self._arrived(x, y):
                 if self.door.to_room < 0:
@@ -455,7 +457,9 @@ class Planner:
                 else:
                     self.want_bam = atan2_bam(f.dy >> s, f.dx >> s)
                 if self.phase == PH_GOAL:
-                    cap = self._goal_mm(x, y) * self.cfg.approach_per_s
+                    if gd < 0:                  # the goal's room entered in this step
+                        gd = self._goal_mm(x, y)
+                    cap = gd * self.cfg.approach_per_s
             self._reflex(st.front_mm, x, y)
             if self.backing:
                 self.ctl.back(self.cfg.back_speed_mm_s)

@@ -758,12 +758,14 @@ def _cmd_upload(a: argparse.Namespace) -> int:
 
 def _upload_can(a: argparse.Namespace, buf: bytes, img: Any) -> int:
     """``bengala upload --can URL``: the same session over ISO-TP (docs/isotp.md)."""
+    import can
+
     from host.upload import UploadSession
     from host.upload_can import bus_cost, open_transport
 
     try:
         transport = open_transport(a.can)
-    except (ValueError, OSError, can_errors()) as e:
+    except (ValueError, OSError, can.CanError) as e:
         raise UsageError(f"{a.can}: --can: cannot open the bus: {e}") from None
     with transport as t:
         result = run_upload(UploadSession(t, timeout_s=a.timeout), a.can, a.image, buf, img, a)
@@ -775,12 +777,6 @@ def _upload_can(a: argparse.Namespace, buf: bytes, img: Any) -> int:
         print(f"bus: the image's chunks took {cost.frames} CAN frames ({cost.flow_control} flow "
               f"control): {cost.seconds():.1f} s of a 500 kbit/s bus with no other traffic")
     return 0 if result is not None else 1
-
-
-def can_errors() -> type[Exception]:
-    import can
-
-    return can.CanError
 
 
 # ----------------------------------------------------------------------------------------------
