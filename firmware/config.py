@@ -53,4 +53,7 @@ class Config:
         #                                 heartbeat (5 x 20 ms = 100 ms)
         self.e2e_max_delta = 2          # largest accepted counter step (1 frame may be lost)
         self.e2e_error_limit = 6        # E2E error score that gives a node up (firmware/e2e.py)
+        # the link (docs/link.md): an order given over it is held (stop, order kept) once the
+        # host has been quiet this long; the host sends HELLO every second while it supervises
+        self.link_hold_ms = 3000        # [ms], 0: never hold
         self.steer_gain_q8 = 256        # steering angle per heading error, Q8 (1.0)

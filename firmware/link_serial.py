@@ -24,6 +24,11 @@ once the order is done (arrived, cancelled, unreachable) switches it, and the pl
 rebuilt from it at that moment, keeping the pose (the room is found again in the new image).
 Uploading while driving is fine: only the other slot is written.
 
+**An order given over the link is held when the link goes quiet**: no good frame for
+``Config.link_hold_ms`` (3 s; the host says HELLO every second while it supervises) and the
+planner stops (MODE_STOP, speed 0) but keeps the order; the first good frame after that and it
+drives on. TELEMETRY's phase has bit 7 (PH_HELD) set while held.
+
 **A new ORDER replaces the current one**; a refused one (unknown room, a point outside it,
 unreachable) also stops the current one, as ``Planner.go_to`` does: the AGV stays where it
 is. CANCEL stops the current order (any state but driving: acknowledged, nothing to do).
@@ -37,7 +42,7 @@ import sys
 
 from firmware.config import Config
 from firmware.planner import (ERR_PLACE, ERR_POSE, ERR_ROOM, ERR_UNREACHABLE, OK,
-                              PH_ROOM, REASONS, Planner)
+                              PH_HELD, PH_ROOM, REASONS, Planner)
 from firmware.slots import RamRegion, Slots, SlotError
 from shared import cobs
 from shared import link as L
@@ -91,6 +96,7 @@ class Station:
         self.seq = 0                # for the messages this side starts (TELEMETRY)
         self.handled = 0            # messages answered
         self.commits = 0            # images switched in
+        self.supervised = 0         # 1 once an order came over this link: its host watches
 
     def busy(self):
         """True while the planner drives an order."""
@@ -184,15 +190,29 @@ class Station:
             return _nack(m.type, m.seq, _ORDER_REASONS.get(e, L.R_IMAGE),
                          "order %d: %s" % (m.order_id, _reason(e)), m.order_id)
         self.order_id = m.order_id
+        self.supervised = 1
         return _ack(m.type, m.seq, m.order_id)
 
     def _cancel(self, m):
         if self.order_id == 0 or m.order_id != self.order_id:
             return _nack(m.type, m.seq, L.R_NO_ORDER, "order %d is not the current one (%d)"
                          % (m.order_id, self.order_id), self.order_id)
-        if self.busy():
-            self.planner.state = P.STATE_IDLE       # the next step sends MODE_STOP
+        self.planner.cancel()                       # the next step sends MODE_STOP
         return _ack(m.type, m.seq, m.order_id)
+
+    def quiet(self, ms):
+        """The host has been quiet for ``ms`` (no good frame): hold a driving order it gave
+        once that reaches cfg.link_hold_ms, drive on as soon as it is heard again.
+
+        :return: 1 while held
+        """
+        p = self.planner
+        h = 0
+        if p is not None and self.supervised and self.cfg.link_hold_ms:
+            h = 1 if ms >= self.cfg.link_hold_ms else 0
+        if p is not None:
+            p.hold = h
+        return h
 
     # --- unsolicited ----------------------------------------------------------------------
     def telemetry(self):
@@ -221,8 +241,9 @@ class Station:
         for j in range(max(0, f.n - L.MAX_OBSTACLES), f.n):
             obst.append(((t.ox_um + f.cx[j] * 125) // 1000 - rx,
                          (t.oy_um + f.cy[j] * 125) // 1000 - ry))
+        phase = p.phase | (PH_HELD if p.hold else 0)
         return L.encode(L.Msg(L.TELEMETRY, self.seq, order_id=self.order_id, state=p.state,
-                              phase=p.phase, reason=p.reason & 0xFF, room=room,
+                              phase=phase, reason=p.reason & 0xFF, room=room,
                               x_mm=x_mm - rx, y_mm=y_mm - ry, heading=o.heading() & 0xFFFF,
                               leg=min(p.leg, 255), legs=min(len(p.legs), 255),
                               replans=min(p.replans, 255), charges=min(f.n, 255),
@@ -321,6 +342,7 @@ class SerialLink:
         now = ticks_ms()
         if got:
             self.last_rx = now
+        self.station.quiet(ticks_diff(now, self.last_rx))
         if self.telemetry_ms and ticks_diff(now, self.last_tm) >= self.telemetry_ms:
             self.last_tm = now
             self.send(self.station.telemetry())

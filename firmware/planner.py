@@ -32,6 +32,11 @@ it sends EMERGENCY_STOP once (so the drive latches too), and its own HEARTBEAT c
 cause bits. Only a new order leaves the safe stop, and orders are refused (ERR_LINK) while a
 cause persists. A node never heard from is not supervised (NODATA): without its data frames
 the planner does not step, so nothing moves.
+
+Held and cancelled: while ``hold`` is 1 (the link station sets it when the host that gave the
+order goes quiet, firmware/link_serial.py) a driving planner commands MODE_STOP, speed 0, and
+keeps its order, its route and its charges; with ``hold`` 0 again it drives on from where it
+stands. ``cancel()`` ends the order where the AGV is (STATE_IDLE, reason CANCELLED).
 """
 
 from firmware.doorway import Doorway
@@ -52,14 +57,16 @@ ERR_TABLE = 4           # the image has no table for a (room, door) the route ne
 ERR_POSE = 5            # the AGV's position is in no room of the image
 ERR_DOOR = 6            # no such door, or not a door of the room the AGV is in
 ERR_LINK = 7            # a CAN node is lost, or the drive holds a safe stop
+CANCELLED = 8           # why an order stopped: cancel() (a CANCEL over the link)
 REASONS = ("ok", "unknown room", "not in the room's configuration space", "unreachable",
            "no table for that room and door", "the AGV is in no room", "not a door here",
-           "a CAN node is lost or the drive is in safe stop")
+           "a CAN node is lost or the drive is in safe stop", "cancelled")
 
 # what the AGV is doing inside DRIVING
 PH_ROOM = 0             # following a room's field toward the next door
 PH_CROSS = 1            # through a doorway, into the next room
 PH_GOAL = 2             # following the goal point's field
+PH_HELD = 0x80          # TELEMETRY's phase bit: the order is held (firmware/link_serial.py)
 
 
 class Planner:
@@ -121,6 +128,9 @@ class Planner:
         self.replans = 0
         self.reason = OK
         self.door = Doorway(cfg)
+        # 1: held (the link that gave the order went quiet): MODE_STOP, speed 0, the order and
+        # its charges kept; 0 again and it drives on from where it stands
+        self.hold = 0
 
     # --- orders ---------------------------------------------------------------------------
     def locate(self, x_um, y_um):
@@ -147,6 +157,17 @@ class Planner:
         if self.state == P.STATE_DRIVING:
             self.state = P.STATE_IDLE
         return reason
+
+    def cancel(self):
+        """Stop the current order where the AGV is (MODE_STOP from the next step on).
+
+        :return: True when an order was being driven (it is now IDLE, reason CANCELLED)
+        """
+        if self.state != P.STATE_DRIVING:
+            return False
+        self.state = P.STATE_IDLE
+        self.reason = CANCELLED
+        return True
 
     def go_door(self, room, door):
         """Leave room (index) through door (index): cross it into the room beyond and stop
@@ -391,22 +412,11 @@ class Planner:
                 added += self.field.add_charge(st.gx_um[i], st.gy_um[i], x_um, y_um, 1)
         return added
 
-    def step(self):
-        """One control period. Fills the outbox (tx_n frames)."""
-        self.sync_seen = 0
-        self.drive_fresh = 0
-        self.steps += 1
-        c = self.causes()
-        self.estop_in = 0
-        tell = 0
-        if c and self.state != P.STATE_SAFE_STOP:
-            self.state = P.STATE_SAFE_STOP      # MODE_STOP from this step on, until an order
-            self.cause = c
-            tell = not (c & P.CAUSE_ESTOP)      # an e-stop heard needs no echo
-        odo = self.odo
-        x = odo.x_um
-        y = odo.y_um
-        th = odo.heading()
+    def _navigate(self, x, y, th):
+        """Sense, follow the field, steer: the step's work while not held.
+
+        :return: the MOTOR_CMD mode
+        """
         st = self.stick
         st.sense(x, y, th)
         gd = -1                                 # distance from the goal point [mm], once
@@ -469,6 +479,29 @@ class Planner:
         else:
             self.ctl.stop()
             mode = P.MODE_STOP
+        return mode
+
+    def step(self):
+        """One control period. Fills the outbox (tx_n frames)."""
+        self.sync_seen = 0
+        self.drive_fresh = 0
+        self.steps += 1
+        c = self.causes()
+        self.estop_in = 0
+        tell = 0
+        if c and self.state != P.STATE_SAFE_STOP:
+            self.state = P.STATE_SAFE_STOP      # MODE_STOP from this step on, until an order
+            self.cause = c
+            tell = not (c & P.CAUSE_ESTOP)      # an e-stop heard needs no echo
+        odo = self.odo
+        x = odo.x_um
+        y = odo.y_um
+        th = odo.heading()
+        if self.hold and self.state == P.STATE_DRIVING:
+            self.ctl.stop()                     # held: stand still, keep the order
+            mode = P.MODE_STOP
+        else:
+            mode = self._navigate(x, y, th)
         self.counter = (self.counter + 1) & 0x0F
         P.pack_motor_cmd(self.cmd, self.ctl.speed_mm_s, self.ctl.steer_cdeg, mode, self.counter)
         P.pack_planner_status(self.status, self.state, self.field.n, x // 10000, y // 10000, th)
