@@ -931,6 +931,9 @@ def build_parser() -> argparse.ArgumentParser:
     upload.add_argument("--timeout", type=float, default=2.0, metavar="S",
                         help="seconds to wait for an answer before asking again (default 2)")
     upload.set_defaults(func=_cmd_upload)
+
+    from host import serve
+    serve.add_parser(sub)
     return top
 
 

@@ -49,6 +49,7 @@ __all__ = [
     "SimSettings",
     "Start",
     "load_scenario",
+    "local_problem",
     "parse_scenario",
     "scenario_to_toml",
 ]
@@ -334,7 +335,7 @@ def _local_text(what: str, room_id: str, x: float, y: float) -> str:
     return f'{what} ({fmt_len(x)}, {fmt_len(y)}) from the south-west corner of room "{room_id}"'
 
 
-def _local_problem(fp: Floorplan, what: str, room_id: str, x: float, y: float) -> str | None:
+def local_problem(fp: Floorplan, what: str, room_id: str, x: float, y: float) -> str | None:
     """Why the AGV cannot stand at room-local ``(x, y)`` of the room, or None.
 
     The point must be in the room's configuration space: at least ``agv.radius`` from each of
@@ -372,7 +373,7 @@ def _parse_start(top: TableReader, fp: Floorplan) -> Start:
     x = _coord(t, "x")
     y = _coord(t, "y")
     heading = t.number("heading_deg")
-    problem = _local_problem(fp, "start", room_id, x, y)
+    problem = local_problem(fp, "start", room_id, x, y)
     if problem:
         raise t.error("", problem)
     return Start(room_id, x, y, heading)
@@ -440,7 +441,7 @@ def _parse_orders(
                 f'(door "{left.door}") leads outside the building',
             )
         if isinstance(order, PointOrder):
-            problem = _local_problem(fp, "point", order.room, order.x, order.y)
+            problem = local_problem(fp, "point", order.room, order.x, order.y)
             if problem:
                 raise t.error("", problem)
             if order.room not in fp.component(current):
