@@ -133,20 +133,20 @@ class Dispatcher(threading.Thread):
         self.retries = retries
         self.reconnect_s = reconnect_s
         self.state = AgvState()
-        self._stop = threading.Event()
+        self._halt = threading.Event()
         self._tel_count = 0
         self._cancel_sent: set[int] = set()
         self.wake = threading.Event()           # set by the API: a new order or a cancel
 
     # --- lifecycle ------------------------------------------------------------------------
     def stop(self, timeout: float = 5.0) -> None:
-        self._stop.set()
+        self._halt.set()
         self.wake.set()
         if self.is_alive():
             self.join(timeout)
 
     def run(self) -> None:
-        while not self._stop.is_set():
+        while not self._halt.is_set():
             t = None
             try:
                 self._set_link("connecting")
@@ -165,9 +165,9 @@ class Dispatcher(threading.Thread):
                         t.close()
                     except OSError:
                         pass
-            if not self._stop.is_set():
+            if not self._halt.is_set():
                 self.state.reconnects += 1
-                self._stop.wait(self.reconnect_s)
+                self._halt.wait(self.reconnect_s)
 
     def _set_link(self, s: str, error: str = "") -> None:
         if s != self.state.link or error != self.state.link_error:
@@ -188,7 +188,7 @@ class Dispatcher(threading.Thread):
         self._set_link("up")
         self._reconcile(s)
         last_hello = time.monotonic()
-        while not self._stop.is_set():
+        while not self._halt.is_set():
             self._pump(s, 0.05)
             if time.monotonic() - last_hello >= self.hello_every_s:
                 s.hello()                       # keepalive; NoAnswer: the link is down
@@ -242,7 +242,7 @@ class Dispatcher(threading.Thread):
                 s.hello()                       # answers, but sends no TELEMETRY: ask again
                 end = time.monotonic() + 3.0
             self._pump(s, 0.1)
-            if self._stop.is_set():
+            if self._halt.is_set():
                 return
         tel = self.state.telemetry
         a = self.store.get(a.id)

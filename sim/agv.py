@@ -28,8 +28,11 @@ AGV does.
 
       sim-agv: link PATH
       sim-agv: tables CRC SIZE                    an image was committed (or loaded)
+      sim-agv: accept ID ROOM X_MM Y_MM           an ORDER was acknowledged (each time)
       sim-agv: order ID STATE X Y ROOM            the planner's state changed during order ID:
                                                   the true pose [m], building frame
+      sim-agv: held ID / resumed ID               the order is held (the link went quiet) /
+                                                  driven on
 
 It exits on SIGTERM / SIGINT, and with ``--watch-parent`` when the process that started it
 is gone (``bengala serve --sim`` starts it so).
@@ -57,6 +60,7 @@ from firmware.link_serial import SLOT_BYTES, SerialLink, Station
 from firmware.slots import RamRegion, SlotError, Slots
 from host.errors import InputError
 from host.floorplan import Floorplan, load_floorplan, read_toml
+from shared import link as L
 from shared import protocol as P
 from sim.nodes import DriveNode, IrNode, firmware_config
 from sim.runner import make_world
@@ -147,6 +151,18 @@ def parse_start(text: str, fp: Floorplan) -> Start:
     return Start(room, v[0], v[1], v[2] if len(v) == 3 else 0.0)
 
 
+class _Station(Station):
+    """The firmware's station, telling the simulator about every ORDER it acknowledges."""
+
+    on_accept = None
+
+    def _order(self, m):
+        r = Station._order(self, m)
+        if r[0] == L.ACK and self.on_accept is not None:
+            self.on_accept(m)
+        return r
+
+
 class SimulatedAgv:
     """The AGV of the module docstring, stepped by :meth:`period` or run by :meth:`run`.
 
@@ -171,7 +187,9 @@ class SimulatedAgv:
                 self.slots.install(0, image)
             except SlotError as e:
                 raise InputError(f"tables: {e.text}") from None
-        self.station = Station(self.slots, self.cfg)
+        self.station = _Station(self.slots, self.cfg)
+        self.station.on_accept = lambda m: self.say(
+            "accept %d %s %d %d" % (m.order_id, m.room, m.x_mm, m.y_mm))
         self.port = PtyMaster()
         self.link = SerialLink(self.port, self.station, telemetry_ms)
         self.world = make_world(scn)
@@ -190,6 +208,7 @@ class SimulatedAgv:
         self.steps = 0
         self._planner = None
         self._said = (None, None)
+        self._held = 0
         self._adopt()
 
     @property
@@ -230,6 +249,9 @@ class SimulatedAgv:
         self.drive.advance(self.agv.period_s)
         self.steps += 1
         p = self._planner
+        if p is not None and p.hold != self._held:
+            self._held = p.hold
+            self.say("%s %d" % ("held" if p.hold else "resumed", self.station.order_id))
         if p is not None:
             now = (self.station.order_id, p.state)
             if now != self._said and self.station.order_id:

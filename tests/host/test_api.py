@@ -1,0 +1,247 @@
+"""The request server's HTTP API: the contract, every class of bad input, tokens, OpenAPI.
+
+In process (FastAPI's TestClient), on the office floorplan, with no AGV behind it: the queue
+is what is checked here; dispatch is tests/host/test_serve.py's.
+"""
+
+import json
+import warnings
+
+import pytest
+
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")
+    from fastapi.testclient import TestClient
+
+from hypothesis import given, settings, strategies as st
+from openapi_spec_validator import validate
+
+from host.api import Tokens, create_app
+from host.dispatch import EventHub
+from host.floorplan import load_floorplan
+from host.orders import OrderStore
+
+TOKEN = "t0ken-for-the-tests-0123456789"
+OTHER = "another-token-abcdefghijklmnop"
+AUTH = {"Authorization": f"Bearer {TOKEN}"}
+
+
+@pytest.fixture(scope="module")
+def fp():
+    return load_floorplan("examples/office.toml")
+
+
+def make(fp, tmp_path=None, open_read=False):
+    store = OrderStore(":memory:" if tmp_path is None else tmp_path / "q.sqlite3")
+    hub = EventHub()
+    app = create_app(store, fp, Tokens({"ops": TOKEN, "desk": OTHER}), None, hub,
+                     open_read=open_read)
+    return TestClient(app), store, hub
+
+
+@pytest.fixture
+def client(fp):
+    c, store, _ = make(fp)
+    yield c
+    store.close()
+
+
+def post(c, body, headers=AUTH, raw=False):
+    h = dict(headers)
+    if raw:
+        return c.post("/orders", content=body, headers=h)
+    return c.post("/orders", json=body, headers=h)
+
+
+def test_submit_is_201_with_the_order_and_its_location(client):
+    r = post(client, {"room": "office3", "x": 2.0, "y": 1.5, "note": "mail"})
+    assert r.status_code == 201
+    o = r.json()
+    assert (o["room"], o["x"], o["y"], o["note"], o["state"]) == ("office3", 2.0, 1.5, "mail",
+                                                                 "queued")
+    assert o["client"] == "ops"                   # the token's name, not the token
+    assert r.headers["location"] == f"/orders/{o['id']}"
+    g = client.get(f"/orders/{o['id']}", headers=AUTH).json()
+    assert g["state"] == "queued" and [t["state"] for t in g["transitions"]] == ["queued"]
+
+
+def test_curl_dash_d_body_is_read_as_json(client):
+    """curl -d labels the body form-urlencoded: the README's command must work."""
+    r = client.post("/orders", content='{"room":"office3","x":2.0,"y":1.5}',
+                    headers={**AUTH, "Content-Type": "application/x-www-form-urlencoded"})
+    assert r.status_code == 201, r.text
+
+
+def test_list_is_in_order_of_acceptance_and_filters(client):
+    ids = [post(client, {"room": "lab", "x": 1.0 + k / 10, "y": 3.0}).json()["id"]
+           for k in range(5)]
+    assert ids == sorted(ids)
+    listed = client.get("/orders", headers=AUTH).json()
+    assert [o["id"] for o in listed] == ids
+    newest = client.get("/orders?desc=true&limit=2", headers=AUTH).json()
+    assert [o["id"] for o in newest] == ids[::-1][:2]
+    after = client.get(f"/orders?after={ids[2]}", headers=AUTH).json()
+    assert [o["id"] for o in after] == ids[3:]
+    client.post(f"/orders/{ids[0]}/cancel", headers=AUTH)
+    q = client.get("/orders?state=queued", headers=AUTH).json()
+    assert [o["id"] for o in q] == ids[1:]
+    r = client.get("/orders?state=lost", headers=AUTH)
+    assert r.status_code == 422 and "lost" in r.json()["error"]
+
+
+def test_cancel_queued_at_once_and_finished_is_409(client):
+    oid = post(client, {"room": "lab", "x": 1.0, "y": 3.0}).json()["id"]
+    r = client.post(f"/orders/{oid}/cancel", headers=AUTH)
+    assert r.status_code == 200 and r.json()["state"] == "cancelled"
+    r = client.post(f"/orders/{oid}/cancel", headers=AUTH)
+    assert r.status_code == 409 and "already cancelled" in r.json()["error"]
+    r = client.post("/orders/999/cancel", headers=AUTH)
+    assert r.status_code == 404 and "999" in r.json()["error"]
+    assert client.get("/orders/999", headers=AUTH).status_code == 404
+
+
+def test_cancel_of_an_order_the_agv_has_is_202_and_asked(fp):
+    c, store, _ = make(fp)
+    oid = post(c, {"room": "lab", "x": 1.0, "y": 3.0}).json()["id"]
+    store.mark_dispatched(oid)
+    r = c.post(f"/orders/{oid}/cancel", headers=AUTH)
+    assert r.status_code == 202
+    assert r.json()["state"] == "dispatched" and r.json()["cancel_asked"] is True
+
+
+@pytest.mark.parametrize("body, status, words", [
+    ({"room": "attic", "x": 1, "y": 1}, 422, ["room", "attic"]),
+    ({"room": "office3", "x": 0.1, "y": 1.5}, 422, ["W wall", "0.25"]),
+    ({"room": "office3", "x": 2.0, "y": 99.0}, 422, ["not inside the room"]),
+    ({"room": "office3", "x": -1.0, "y": 1.5}, 422, ["not inside the room"]),
+    ({"room": "office3", "x": "2", "y": 1.5}, 422, ["x: must be a number"]),
+    ({"room": "office3", "x": True, "y": 1.5}, 422, ["x: must be a number"]),
+    ({"room": "office3", "x": None, "y": 1.5}, 422, ["x: must be a number"]),
+    ({"room": 3, "x": 2.0, "y": 1.5}, 422, ["room: must be a string"]),
+    ({"room": "office3", "y": 1.5}, 422, ["x: missing"]),
+    ({}, 422, ["room: missing", "x: missing", "y: missing"]),
+    ({"room": "office3", "x": 2.0, "y": 1.5, "speed": 9}, 422, ["speed: not a field"]),
+    ({"room": "office3", "x": 2.0, "y": 1.5, "note": "n" * 501}, 422, ["note"]),
+    ({"room": "", "x": 2.0, "y": 1.5}, 422, ["room"]),
+    ([1, 2], 400, ["JSON object"]),
+    ("office3", 400, ["JSON object"]),
+])
+def test_bad_orders_are_4xx_saying_what_is_wrong(client, body, status, words):
+    r = post(client, body)
+    assert r.status_code == status, r.text
+    err = r.json()["error"]
+    for w in words:
+        assert w in err, err
+    assert client.get("/orders", headers=AUTH).json() == []     # nothing queued
+
+
+@pytest.mark.parametrize("raw", ['{"room": "office3", "x": 2', "", "nan", '{"x": NaN}',
+                                 '{"room":"office3","x":Infinity,"y":1}', "\xff\xfe"])
+def test_malformed_or_non_finite_json_is_4xx(client, raw):
+    r = post(client, raw.encode("latin-1") if raw.startswith("\xff") else raw, raw=True)
+    assert 400 <= r.status_code < 500, r.text
+    assert r.json()["error"]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.recursive(st.none() | st.booleans() | st.floats() | st.integers() | st.text(),
+                    lambda c: st.lists(c, max_size=3) | st.dictionaries(st.text(), c,
+                                                                          max_size=4),
+                    max_leaves=8))
+def test_no_body_makes_a_5xx(fp, body):
+    c, store, _ = make(fp)
+    with c:
+        r = c.post("/orders", content=json.dumps(body), headers=AUTH)
+        assert r.status_code < 500, (body, r.text)
+        assert r.status_code in (201, 400, 422)
+    store.close()
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.fixed_dictionaries({"room": st.sampled_from(["office3", "lab", "corridor_a"]),
+                              "x": st.floats(-5, 30), "y": st.floats(-5, 30)}))
+def test_accepted_exactly_when_the_point_is_in_the_configuration_space(fp, body):
+    c, store, _ = make(fp)
+    r = post(c, body)
+    room = fp.room(body["room"])
+    R = fp.agv.radius
+    inside = R <= body["x"] <= room.length - R and R <= body["y"] <= room.width - R
+    assert (r.status_code == 201) == inside, (body, r.text)
+    store.close()
+
+
+@pytest.mark.parametrize("headers", [{}, {"Authorization": "Bearer nope"},
+                                     {"Authorization": TOKEN},
+                                     {"Authorization": f"Basic {TOKEN}"},
+                                     {"Authorization": "Bearer "}])
+def test_changes_without_the_right_token_are_401(client, headers):
+    r = post(client, {"room": "office3", "x": 2.0, "y": 1.5}, headers=headers)
+    assert r.status_code == 401 and r.json()["error"]
+    assert r.headers["www-authenticate"] == "Bearer"
+    assert client.post("/orders/1/cancel", headers=headers).status_code == 401
+    assert client.get("/orders", headers=AUTH).json() == []
+
+
+def test_reads_need_a_token_unless_opened(fp):
+    c, store, _ = make(fp)
+    for path in ("/orders", "/agv", "/floorplan", "/orders/1"):
+        assert c.get(path).status_code == 401, path
+    assert c.get("/health").status_code == 200
+    c2, store2, _ = make(fp, open_read=True)
+    assert c2.get("/orders").status_code == 200
+    assert c2.get("/agv").json()["queue"]["queued"] == 0
+    assert c2.get("/floorplan").json()["rooms"][0]["id"] == fp.rooms[0].id
+    assert post(c2, {"room": "office3", "x": 2.0, "y": 1.5}, headers={}).status_code == 401
+    assert c2.get("/orders", headers={"Authorization": "Bearer wrong"}).status_code == 401
+    store.close()
+    store2.close()
+
+
+def test_either_token_works_and_is_recorded(client):
+    r = post(client, {"room": "lab", "x": 1.0, "y": 3.0},
+             headers={"Authorization": f"Bearer {OTHER}"})
+    assert r.status_code == 201 and r.json()["client"] == "desk"
+
+
+def test_idempotency_key_returns_the_first_order(client):
+    h = {**AUTH, "Idempotency-Key": "k-1"}
+    a = post(client, {"room": "lab", "x": 1.0, "y": 3.0}, headers=h)
+    b = post(client, {"room": "lab", "x": 1.0, "y": 3.0}, headers=h)
+    assert a.status_code == 201 and b.status_code == 200
+    assert a.json()["id"] == b.json()["id"]
+    assert len(client.get("/orders", headers=AUTH).json()) == 1
+
+
+def test_openapi_document_is_served_and_valid(client):
+    r = client.get("/openapi.json")
+    assert r.status_code == 200
+    doc = r.json()
+    validate(doc)
+    paths = doc["paths"]
+    for p in ("/orders", "/orders/{order_id}", "/orders/{order_id}/cancel", "/agv", "/events",
+              "/floorplan"):
+        assert p in paths, p
+    body = paths["/orders"]["post"]["requestBody"]["content"]["application/json"]["schema"]
+    name = body["$ref"].rsplit("/", 1)[1]
+    assert set(doc["components"]["schemas"][name]["required"]) == {"room", "x", "y"}
+    assert "201" in paths["/orders"]["post"]["responses"]
+
+
+def test_agv_state_without_a_link(client):
+    d = client.get("/agv", headers=AUTH).json()
+    assert d["current_order"] is None and d["link"]["state"] == "none"
+
+
+def test_order_events_are_published(fp):
+    c, store, hub = make(fp)
+    oid = post(c, {"room": "lab", "x": 1.0, "y": 3.0}).json()["id"]
+    c.post(f"/orders/{oid}/cancel", headers=AUTH)
+    evs = [(k, d["id"], d["state"]) for _, k, d in hub.since(0)]
+    assert evs == [("order", oid, "queued"), ("order", oid, "cancelled")]
+    store.close()
+
+
+def test_the_page_is_served(client):
+    r = client.get("/")
+    assert r.status_code == 200 and "<html" in r.text.lower()
+    assert client.get("/app.js").headers["content-type"].startswith("text/javascript")
