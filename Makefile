@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 OUT     ?= out
 
-.PHONY: setup demo test test-thorough bench bench-building clean
+.PHONY: setup demo test test-thorough bench bench-quick bench-building clean
 
 setup: $(STAMP)
 
@@ -41,6 +41,13 @@ bench: setup
 	$(BIN)/python scripts/bench_one_room.py --scenarios 100 --seed 1
 	$(BIN)/python scripts/bench_building.py --scenarios 20 --seed 1 --failures $(OUT)/bench-building
 	PATH=$(CURDIR)/$(BIN):$$PATH $(BIN)/python scripts/bench_step_cost.py
+	mkdir -p $(OUT)
+	$(BIN)/bengala bench --scenarios 500 --seed 7 --json $(OUT)/bench.json --report $(OUT)/bench
+
+# the navigation suite on 60 scenarios (6 of each kind): a first look in a few minutes
+bench-quick: setup
+	mkdir -p $(OUT)
+	$(BIN)/bengala bench --scenarios 60 --seed 7 --json $(OUT)/bench-quick.json --report $(OUT)/bench-quick
 
 bench-building: setup
 	mkdir -p $(OUT)

@@ -1,0 +1,402 @@
+"""What ``bengala bench`` writes: the text tables, the JSON document, the Markdown report with
+its figures (matplotlib, Agg, PNG), the failure gallery and the failing scenarios as TOML.
+
+The report folder (``--report DIR``)::
+
+    DIR/report.md               the figures, per planner and per kind, the targets, the failures
+    DIR/success_by_kind.png     success rate per obstacle kind, a bar per planner
+    DIR/path_ratio.png          path ratio distribution per planner (CDF and box plot)
+    DIR/gallery/NNN-<planner>-<kind>-<seed>.png   a failed run (bengala's first), at most
+                                GALLERY_MAX of them
+    DIR/failures/<kind>-<seed>.toml (+ -floorplan.toml)   every scenario some planner failed,
+                                to replay with ``bengala sim DIR/failures/<kind>-<seed>.toml``
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import os
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Circle as CirclePatch, Polygon as PolygonPatch  # noqa: E402
+
+from host.bench import BENGALA, Bench  # noqa: E402
+from sim.scenario import Circle, PointOrder  # noqa: E402
+from sim.suite import KINDS, write  # noqa: E402
+
+GALLERY_MAX = 60
+_COLOURS = {"bengala": "tab:blue", "apf": "tab:orange", "bug2": "tab:green",
+            "exact": "tab:purple"}
+_FIGURE_COLUMNS = ("success", "collisions (runs)", "stalled", "timeout", "other",
+                   "path ratio median", "p90", "time median [s]", "detections median",
+                   "step cost [us] median / mean")
+
+
+def _pct(v: float | None) -> str:
+    return "-" if v is None else f"{100 * v:.1f} %"
+
+
+def _num(v: float | None, fmt: str = ".2f") -> str:
+    return "-" if v is None else format(v, fmt)
+
+
+def _figure_cells(f: dict[str, Any]) -> list[str]:
+    return [f"{f['success']}/{f['runs']} = {_pct(f['success_rate'])}",
+            f"{f['collisions']} ({f['runs_with_collisions']})", str(f["stalled"]),
+            str(f["timeout"]), str(f["other_failures"] + f["errors"]),
+            _num(f["path_ratio_median"], ".3f"), _num(f["path_ratio_p90"], ".3f"),
+            _num(f["time_median_s"], ".1f"), _num(f["detections_median"], ".0f"),
+            f"{_num(f['step_cost_median_us'], '.0f')} / "
+            f"{_num(f['step_cost_mean_median_us'], '.0f')}"]
+
+
+def _check_value(c: dict[str, Any]) -> str:
+    """A target's value as shown: a rate in %, against bengala's for the comparisons."""
+    v = c["value"]
+    if "bengala" in c:
+        return f"bengala {_pct(c['bengala'])} vs {_pct(v)}"
+    if "success" in c["target"]:
+        return _pct(v)
+    return _num(v, ".3f") if isinstance(v, float) else str(v)
+
+
+def commit() -> str:
+    """The checkout's commit (short), with ``+changes`` when the tree differs; "" if none."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, text=True,
+                              capture_output=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=root, text=True, capture_output=True,
+                               timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return head + ("+changes" if head and dirty else "")
+
+
+# ----------------------------------------------------------------------------------------------
+# Text and JSON
+# ----------------------------------------------------------------------------------------------
+
+
+def _text_table(header, rows, right: str = "") -> list[str]:
+    """Aligned text columns; ``right`` holds "r" at the positions to right-align."""
+    cells = [list(map(str, header))] + [[str(c) for c in r] for r in rows]
+    widths = [max(len(r[k]) for r in cells) for k in range(len(header))]
+    return ["  " + "  ".join(c.rjust(w) if k < len(right) and right[k] == "r" else c.ljust(w)
+                             for k, (c, w) in enumerate(zip(r, widths))).rstrip()
+            for r in cells]
+
+
+def text_lines(b: Bench) -> list[str]:
+    """The tables ``bengala bench`` prints: per planner, success per kind, the targets."""
+    s = b.summary
+    out = [f"{b.n} scenarios (seed {b.seed}), {len(b.rows)} runs, {b.wall_s:.0f} s wall "
+           f"time on {b.jobs} job(s); success = reached with 0 collisions"]
+    rows = [[p] + _figure_cells(s["planners"][p]) for p in b.planners]
+    out += _text_table(("planner",) + _FIGURE_COLUMNS, rows, right=" rrrrrrrrrr")
+    out.append("success per obstacle kind:")
+    rows = [[k] + [_pct(s["by_kind"][k][p]["success_rate"]) for p in b.planners]
+            for k in s["by_kind"]]
+    out += _text_table(("kind",) + b.planners, rows, right=" " + "r" * len(b.planners))
+    t = s["targets"]
+    if t:
+        out.append("targets (bengala): " + ("all met" if t["all_met"] else "NOT all met"))
+        for c in t["checks"]:
+            out.append(f"  {'met    ' if c['met'] else 'MISSED '} {c['target']}: "
+                       f"{_check_value(c)}")
+    return out
+
+
+def json_document(b: Bench, command: str) -> dict[str, Any]:
+    """Every row and the summary (the ``--json`` file)."""
+    return {"command": command, "commit": commit(), "seed": b.seed, "scenarios": b.n,
+            "planners": list(b.planners), "jobs": b.jobs, "wall_s": b.wall_s,
+            "success": "reached with 0 collisions",
+            "path_ratio": "path_length_m / shortest_m (sim.baselines.shortest_path: full "
+                          "knowledge, clearance = radius), successful runs",
+            "summary": b.summary, "rows": b.rows}
+
+
+# ----------------------------------------------------------------------------------------------
+# Figures
+# ----------------------------------------------------------------------------------------------
+
+
+def plot_success_by_kind(b: Bench, path: str) -> None:
+    """Grouped bars: success rate per obstacle kind (and over all), one bar per planner."""
+    s = b.summary
+    kinds = list(s["by_kind"]) + ["all"]
+    fig, ax = plt.subplots(figsize=(max(8, 1.1 * len(kinds) + 2), 4.5))
+    w = 0.8 / len(b.planners)
+    x = np.arange(len(kinds))
+    for k, p in enumerate(b.planners):
+        v = [s["by_kind"][kind][p]["success_rate"] for kind in kinds[:-1]]
+        v.append(s["planners"][p]["success_rate"])
+        ax.bar(x + (k - (len(b.planners) - 1) / 2) * w, [100 * (a or 0) for a in v], w,
+               label=p, color=_COLOURS.get(p))
+    ax.axhline(100 * 0.99, color="k", lw=0.7, ls=":", label="target 99 %")
+    ax.set_xticks(x, kinds)
+    ax.set_ylabel("success [%] (reached, 0 collisions)")
+    ax.set_ylim(0, 105)
+    ax.set_title(f"Success per obstacle kind: {b.n} scenarios, seed {b.seed}")
+    ax.legend(fontsize=8, ncol=len(b.planners) + 1, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_path_ratio(b: Bench, path: str) -> None:
+    """Path ratio of the successful runs: the CDF per planner, and a box plot."""
+    data = {p: sorted(r["path_ratio"] for r in b.rows
+                      if r["planner"] == p and r["success"] and r["path_ratio"] is not None)
+            for p in b.planners}
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2), width_ratios=(3, 2))
+    hi = 1.0
+    for p, v in data.items():
+        if v:
+            hi = max(hi, float(np.percentile(v, 97)))
+            a1.step(v, np.arange(1, len(v) + 1) / len(v), where="post", label=p,
+                    color=_COLOURS.get(p))
+    a1.axvline(1.2, color="k", lw=0.7, ls=":", label="target median 1.2")
+    a1.set_xlim(0.98, max(1.3, hi * 1.02))
+    a1.set_xlabel("path length / shortest path")
+    a1.set_ylabel("share of successful runs")
+    a1.set_title("Path ratio, CDF")
+    a1.legend(fontsize=8)
+    names = [p for p in b.planners if data[p]]
+    if names:
+        a2.boxplot([data[p] for p in names], showfliers=False)
+        a2.set_xticks(range(1, len(names) + 1), names)
+    a2.set_ylabel("path ratio (whiskers 1.5 IQR)")
+    a2.set_title("Path ratio, box plot")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_failure(b: Bench, index: int, planner: str, path: str, replay: str) -> None:
+    """One failed run: room, door, obstacles, the reference shortest path, the path taken
+    (contacts in red), bengala's charges, start (with heading) and goal."""
+    from sim.runner import make_world
+
+    s = b.scenario(index)
+    run = b.failures[(index, planner)]
+    row = run.row
+    scn = s.scenario
+    fp = scn.floorplan
+    room = fp.rooms[0]
+    R = fp.agv.radius
+    world = make_world(scn)
+    scale = 11.0 / max(room.length, room.width)
+    fig, ax = plt.subplots(figsize=(max(6.0, room.length * scale + 1.0),
+                                    max(3.6, room.width * scale + 1.4)))
+    for x1, y1, x2, y2 in world.wall_segments():
+        ax.plot([x1, x2], [y1, y2], color="k", lw=2.5, solid_capstyle="butt")
+    for ob in scn.obstacles:
+        if isinstance(ob, Circle):
+            ax.add_patch(CirclePatch((ob.x, ob.y), ob.r, fc="0.6", ec="k", lw=0.8))
+        else:
+            ax.add_patch(PolygonPatch(ob.points, closed=True, fc="0.6", ec="k", lw=0.8))
+    for d in fp.doors:
+        ax.plot(d.x, d.y, "s", color="tab:green", ms=7, label="door")
+    ref = b.shortest.get(index)
+    if ref is not None and len(ref) > 1:
+        ax.plot(ref[:, 0], ref[:, 1], "--", color="0.35", lw=1.0, label="shortest path")
+    tr = run.traj
+    if tr is not None and len(tr):
+        ax.plot(tr[:, 1], tr[:, 2], "-", color=_COLOURS.get(planner, "tab:blue"), lw=1.5,
+                label=f"{planner}'s path")
+        clr = world.clearance_many(tr[:, 1].astype(float), tr[:, 2].astype(float)) - R
+        hit = clr < 0
+        if hit.any():
+            ax.plot(tr[hit, 1], tr[hit, 2], ".", color="red", ms=4, label="in contact")
+        ax.add_patch(CirclePatch((tr[-1, 1], tr[-1, 2]), R, fc=_COLOURS.get(planner, "tab:blue"),
+                                 alpha=0.35, label="at the end"))
+        marks = np.searchsorted(tr[:, 0], np.arange(10.0, float(tr[-1, 0]), 10.0))
+        marks = marks[marks < len(tr)]
+        if len(marks):
+            ax.plot(tr[marks, 1], tr[marks, 2], "o", ms=3, mfc="white", mec="k", mew=0.6,
+                    label="every 10 s")
+            for k in marks[:: max(1, len(marks) // 12)]:
+                ax.annotate(f"{tr[k, 0]:.0f}", (tr[k, 1], tr[k, 2]), fontsize=6,
+                            xytext=(3, 3), textcoords="offset points", color="0.3")
+    if run.charges:
+        c = np.array(run.charges)
+        ax.plot(c[:, 0], c[:, 1], "+", color="tab:red", ms=8, mew=1.4,
+                label=f"charges ({len(c)})")
+    sx, sy = scn.start.building(fp)
+    h = math.radians(scn.start.heading_deg)
+    ax.add_patch(CirclePatch((sx, sy), R, fill=False, ec="k", lw=1.0))
+    ax.annotate("", (sx + 0.5 * math.cos(h), sy + 0.5 * math.sin(h)), (sx, sy),
+                arrowprops={"arrowstyle": "->", "lw": 1.2})
+    ax.plot(sx, sy, "o", color="k", ms=4, label="start")
+    order = scn.orders[0]
+    if isinstance(order, PointOrder):
+        gx, gy = order.building(fp)
+        ax.plot(gx, gy, "*", color="tab:red", ms=14, label="goal")
+    clr = row["min_clearance_m"]
+    ax.set_title(f"{planner}: {s.name} ({s.shape} {room.length:g} x {room.width:g} m, "
+                 f"{row['order']} order, {row['obstacles']} obstacles)\n{row['outcome']}, "
+                 f"{row['collisions']} collisions, min clearance "
+                 f"{'-' if clr is None else format(clr, '.3f')} m, {_num(row['time_s'], '.1f')} "
+                 f"s, {_num(row['path_length_m'], '.1f')} m (shortest "
+                 f"{_num(row['shortest_m'], '.1f')} m), {row['detections']} "
+                 f"{'charges' if planner == BENGALA else 'detections'}"
+                 + (f"\n{row['error']}" if row["error"] else "")
+                 + f"\nreplay: {replay}", fontsize=8)
+    handles, labels = ax.get_legend_handles_labels()
+    seen = dict(zip(labels, handles))
+    ax.legend(seen.values(), seen.keys(), loc="upper left", fontsize=7, framealpha=0.8,
+              bbox_to_anchor=(1.01, 1.0))
+    ax.set_aspect("equal")
+    ax.set_xlim(-0.3, room.length + 0.3)
+    ax.set_ylim(-0.3, room.width + 0.3)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    fig.savefig(path, dpi=90, bbox_inches="tight")
+    plt.close(fig)
+
+
+# ----------------------------------------------------------------------------------------------
+# The report
+# ----------------------------------------------------------------------------------------------
+
+
+def _md_table(header: list[str], rows: list[list[str]]) -> list[str]:
+    return (["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+            + ["| " + " | ".join(r) + " |" for r in rows])
+
+
+def _failure_order(b: Bench) -> list[tuple[int, str]]:
+    """Failures, bengala's first, then by planner and scenario."""
+    rank = {p: k for k, p in enumerate(b.planners)}
+    return sorted(b.failures, key=lambda k: (rank[k[1]], k[0]))
+
+
+def write_report(b: Bench, folder: str, command: str, progress=None) -> str:
+    """Write the report folder (module docstring); returns the path of report.md.
+
+    :param folder: created if missing (its parent must exist)
+    :param command: the command line that made the benchmark, for the report's head
+    :param progress: optional wrapper of an iterable (a tqdm bar) for the gallery
+    :raises OSError: the folder cannot be written
+    """
+    d = Path(folder)
+    (d / "gallery").mkdir(parents=True, exist_ok=True)
+    fail_dir = d / "failures"
+    fail_dir.mkdir(exist_ok=True)
+    s = b.summary
+    plot_success_by_kind(b, str(d / "success_by_kind.png"))
+    plot_path_ratio(b, str(d / "path_ratio.png"))
+
+    failures = _failure_order(b)
+    replay = {}
+    for index in sorted({i for i, _p in failures}):
+        p = write(b.scenario(index), str(fail_dir))
+        replay[index] = f"bengala sim {os.path.join(folder, 'failures', os.path.basename(p))}"
+    gallery = {}
+    shown = failures[:GALLERY_MAX]
+    for k, (index, planner) in enumerate(progress(shown) if progress else shown):
+        name = f"{k + 1:03d}-{planner}-{b.failures[(index, planner)].row['name']}.png"
+        plot_failure(b, index, planner, str(d / "gallery" / name), replay[index])
+        gallery[(index, planner)] = f"gallery/{name}"
+
+    rows = b.rows
+    first = [r for r in rows if r["planner"] == b.planners[0]]
+    kinds = {k: sum(r["kind"] == k for r in first) for k in KINDS}
+    shapes = {sh: sum(r["shape"] == sh for r in first) for sh in ("room", "corridor")}
+    orders = {o: sum(r["order"] == o for r in first) for o in ("door", "point")}
+    L = [max(r["room_m"]) for r in first]
+    W = [min(r["room_m"]) for r in first]
+    md = [
+        "# bengala navigation benchmark",
+        "",
+        f"Made by `{command}` on {_dt.datetime.now().strftime('%Y-%m-%d %H:%M')}"
+        + (f", commit `{commit()}`" if commit() else "")
+        + f": {b.wall_s:.0f} s wall time on {b.jobs} job(s).",
+        "",
+        f"**Suite** (sim/suite.py, docs/bench.md): {b.n} one-room scenarios from seed {b.seed}, "
+        + ", ".join(f"{v} {k}" for k, v in kinds.items() if v)
+        + f"; {shapes['room']} rooms and {shapes['corridor']} corridors (long side "
+        f"{min(L):.1f}-{max(L):.1f} m, short side {min(W):.1f}-{max(W):.1f} m); "
+        f"{orders['door']} door orders and {orders['point']} point orders.",
+        "",
+        "**Success** = the order reached (sim/runner.py's rule) with 0 collisions. **Path "
+        "ratio** = path length / the shortest collision-free path with full knowledge "
+        "(sim.baselines.shortest_path, clearance = the AGV's radius), over the successful "
+        "runs. **Time** = simulated time to the goal, successful runs. **Detections**: "
+        "bengala's charges, the baselines' obstacle points or cells. **Step cost**: the "
+        "median and the mean wall time of one control step within a run (bengala: "
+        "`Planner.step` under CPython, timed call by call; the baselines: their own "
+        "figures), each the median over the runs.",
+        "",
+    ]
+    t = s["targets"]
+    if t:
+        md += ["## Targets (bengala)", "",
+               "All met." if t["all_met"] else "**Not all met.**", ""]
+        md += _md_table(["target", "value", "met"],
+                        [[c["target"], _check_value(c), "yes" if c["met"] else "**no**"]
+                         for c in t["checks"]])
+        md.append("")
+    md += ["## Per planner", ""]
+    md += _md_table(["planner"] + list(_FIGURE_COLUMNS),
+                    [[p] + _figure_cells(s["planners"][p]) for p in b.planners])
+    c = s["common"]
+    md += ["", f"Median path ratio over the {c['scenarios']} scenarios every planner solved: "
+           + ", ".join(f"{p} {_num(v, '.3f')}" for p, v in c["path_ratio_median"].items())
+           + ".", "", "![success per kind](success_by_kind.png)", "",
+           "![path ratio](path_ratio.png)", "", "## Per obstacle kind", "",
+           "Success rate:", ""]
+    md += _md_table(["kind"] + list(b.planners),
+                    [[k] + [_pct(s["by_kind"][k][p]["success_rate"]) for p in b.planners]
+                     for k in s["by_kind"]])
+    for k in s["by_kind"]:
+        md += ["", f"### {k}", ""]
+        md += _md_table(["planner"] + list(_FIGURE_COLUMNS),
+                        [[p] + _figure_cells(s["by_kind"][k][p]) for p in b.planners])
+    md += ["", "## Rooms and corridors", ""]
+    for sh, f in s["by_shape"].items():
+        md += ["", f"### {sh}s", ""]
+        md += _md_table(["planner"] + list(_FIGURE_COLUMNS),
+                        [[p] + _figure_cells(f[p]) for p in b.planners])
+    md += ["", "## Failures", ""]
+    n_b = sum(1 for _i, p in failures if p == BENGALA)
+    md.append(f"{len(failures)} failed runs ({n_b} of them bengala's) in "
+              f"{len(replay)} scenarios. Every one of these scenarios is in `failures/` as a "
+              "scenario and floorplan pair; `bengala sim FILE` replays it with bengala's "
+              "planner (add `--plot run.png` for the full drawing, `--log run.log` for the "
+              "frames). A baseline replays with `python -c \"from sim.baselines import "
+              "run_baseline; from sim.scenario import load_scenario; print(run_baseline("
+              "'apf', load_scenario('FILE')))\"`.")
+    if len(failures) > GALLERY_MAX:
+        md.append(f"The gallery shows the first {GALLERY_MAX} (bengala's first); the table "
+                  "lists them all.")
+    md.append("")
+    frows = []
+    for index, planner in failures:
+        r = b.failures[(index, planner)].row
+        img = gallery.get((index, planner))
+        frows.append([planner, r["name"], r["kind"], f"{r['shape']} {r['order']}",
+                      r["outcome"] + (f" ({r['error']})" if r["error"] else ""),
+                      str(r["collisions"]), _num(r["min_clearance_m"], ".3f"),
+                      _num(r["path_ratio"], ".2f"), f"[png]({img})" if img else "-",
+                      f"`{replay[index]}`"])
+    md += _md_table(["planner", "scenario", "kind", "room, order", "outcome", "collisions",
+                     "min clearance [m]", "path ratio", "image", "replay"], frows)
+    if gallery:
+        md += ["", "### Gallery", ""]
+        for (index, planner), img in gallery.items():
+            md += [f"![{planner} {b.failures[(index, planner)].row['name']}]({img})", ""]
+    path = d / "report.md"
+    path.write_text("\n".join(md) + "\n")
+    return str(path)

@@ -1,0 +1,164 @@
+"""The benchmark harness and its report (host/bench.py, host/bench_report.py, ``bengala
+bench``): one row per (scenario, planner) with the fields the figures come from, success
+meaning reached with no collision, path ratio against the reference path, the figures per
+planner and per kind, the targets check; the JSON document (every row, the summary, no NaN);
+the report folder (report.md naming every planner, the PNG figures, a gallery image and a
+replayable scenario file per failure); the command's bad options as one-line errors, exit 2.
+
+Kept fast: tiny suites, the simulated time limit cut to a few seconds (run_bench's
+``time_limit_s``) so that runs end quickly (and most fail, which exercises the gallery)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from host import bench as B
+from host.bench_report import json_document, text_lines, write_report
+from host.cli import main
+from sim.scenario import load_scenario
+from sim.suite import KINDS
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+ROW_KEYS = {"index", "name", "seed", "kind", "shape", "room_m", "order", "obstacles",
+            "reference_m", "planner", "success", "reached", "outcome", "collisions",
+            "min_clearance_m", "path_length_m", "shortest_m", "path_ratio", "time_s", "steps",
+            "step_cost_us", "step_cost_mean_us", "detections", "error", "wall_s"}
+FIGURE_KEYS = {"runs", "success", "success_rate", "reached", "collisions",
+               "runs_with_collisions", "stalled", "timeout", "errors", "other_failures",
+               "outcomes", "path_ratio_median", "path_ratio_p90", "time_median_s",
+               "detections_median", "step_cost_median_us", "step_cost_mean_median_us",
+               "wall_s"}
+SEED = 43                      # a suite whose first scenarios are short (reference 2-5 m)
+N = 4
+
+
+@pytest.fixture(scope="module")
+def bench():
+    """Four scenarios (none .. thin_wall) with every available planner, 8 s of simulated time
+    each, on two worker processes."""
+    return B.run_bench(N, SEED, B.parse_planners(None), jobs=2, time_limit_s=8.0)
+
+
+def test_rows_have_every_field_and_success_means_reached_without_collision(bench):
+    planners = bench.planners
+    assert planners[0] == "bengala"
+    assert len(bench.rows) == N * len(planners)
+    assert [r["kind"] for r in bench.rows[::len(planners)]] == list(KINDS[:N])
+    for r in bench.rows:
+        assert set(r) == ROW_KEYS
+        assert r["success"] == (r["reached"] and r["collisions"] == 0)
+        assert r["time_s"] <= 8.0 + 1e-9
+        if r["shortest_m"] and r["path_length_m"] is not None:
+            assert r["path_ratio"] == pytest.approx(r["path_length_m"] / r["shortest_m"])
+        if r["planner"] == "bengala" and r["error"] is None:
+            assert r["step_cost_us"] > 0 and r["steps"] > 0
+    # the failures are the unsuccessful runs, each with its trajectory
+    assert set(bench.failures) == {(r["index"], r["planner"]) for r in bench.rows
+                                   if not r["success"]}
+    assert all(f.traj is not None and f.traj.shape[1] == 3 for f in bench.failures.values()
+               if f.row["error"] is None)
+
+
+def test_the_summary_counts_what_the_rows_say(bench):
+    s = bench.summary
+    assert set(s["planners"]) == set(bench.planners)
+    assert set(s["by_kind"]) == set(KINDS[:N])
+    for p, f in s["planners"].items():
+        assert set(f) == FIGURE_KEYS
+        rows = [r for r in bench.rows if r["planner"] == p]
+        assert f["runs"] == N and f["success"] == sum(r["success"] for r in rows)
+        assert f["success_rate"] == f["success"] / N
+        assert f["collisions"] == sum(r["collisions"] for r in rows)
+        assert f["timeout"] == sum(r["outcome"] == "timeout" for r in rows)
+        assert sum(s["by_kind"][k][p]["runs"] for k in s["by_kind"]) == N
+    checks = {c["target"]: c for c in s["targets"]["checks"]}
+    b = s["planners"]["bengala"]
+    assert checks["success >= 99%"]["met"] == (b["success_rate"] >= 0.99)
+    assert checks["0 collisions"]["met"] == (b["collisions"] == 0)
+    assert s["targets"]["all_met"] == all(c["met"] for c in checks.values())
+
+
+def test_json_document_holds_every_row_and_the_summary(bench):
+    doc = json.loads(json.dumps(json_document(bench, "bengala bench ..."), allow_nan=False))
+    assert doc["scenarios"] == N and doc["seed"] == SEED
+    assert doc["planners"] == list(bench.planners)
+    assert len(doc["rows"]) == len(bench.rows)
+    assert doc["summary"]["planners"]["bengala"]["runs"] == N
+    lines = text_lines(bench)
+    assert any(line.strip().startswith("bengala ") for line in lines)
+
+
+def test_report_has_the_tables_the_figures_and_every_failure(bench, tmp_path):
+    out = tmp_path / "rep"
+    path = write_report(bench, str(out), "bengala bench --scenarios 4")
+    md = Path(path).read_text()
+    for p in bench.planners:
+        assert f"| {p} |" in md
+    for k in KINDS[:N]:
+        assert f"### {k}" in md
+    assert "## Targets (bengala)" in md and "bengala bench --scenarios 4" in md
+    for png in ("success_by_kind.png", "path_ratio.png"):
+        assert (out / png).read_bytes().startswith(PNG_MAGIC)
+        assert f"]({png})" in md
+    gallery = sorted((out / "gallery").iterdir())
+    assert len(gallery) == min(len(bench.failures), 60) > 0
+    assert all(g.read_bytes().startswith(PNG_MAGIC) for g in gallery)
+    assert gallery[0].name.startswith("001-bengala-") == any(
+        p == "bengala" for _i, p in bench.failures)
+    for index in {i for i, _p in bench.failures}:
+        name = bench.rows[index * len(bench.planners)]["name"]
+        scn = load_scenario(out / "failures" / f"{name}.toml")
+        assert scn.sim.time_limit_s == 8.0           # replays the run as it was
+        assert f"bengala sim {out}/failures/{name}.toml" in md
+
+
+def test_planner_names_are_checked(monkeypatch):
+    assert B.parse_planners("bengala") == ("bengala",)
+    with pytest.raises(B.BenchError, match="unknown planner 'dwa'"):
+        B.parse_planners("bengala,dwa")
+    with pytest.raises(B.BenchError, match="named twice"):
+        B.parse_planners("bengala,bengala")
+    monkeypatch.setattr(B, "baselines_available", lambda: ())
+    assert B.parse_planners(None) == ("bengala",)
+    with pytest.raises(B.BenchError, match="not available"):
+        B.parse_planners("apf")
+
+
+def _user_error(capsys, argv) -> str:
+    rc = main(argv)
+    out, err = capsys.readouterr()
+    assert rc == 2 and out == "" and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1 and err.startswith("bengala: ")
+    return err
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--scenarios", "-1"], "--scenarios: must be from 1"),
+    (["--scenarios", "0"], "--scenarios: must be from 1"),
+    (["--scenarios", "x"], "invalid int value"),
+    (["--planners", "bengala,foo"], "unknown planner 'foo'"),
+    (["--planners", ""], "empty name"),
+    (["--seed", "-3"], "--seed: must be >= 0"),
+    (["--jobs", "0"], "--jobs: must be at least 1"),
+    (["--report", "/nonexistent-dir/sub/rep"], "does not exist"),
+    (["--json", "/nonexistent-dir/b.json"], "does not exist"),
+])
+def test_bad_options_are_one_line_errors(capsys, argv, words):
+    assert words in _user_error(capsys, ["bench", *argv])
+
+
+def test_bengala_bench_prints_and_writes(capsys, tmp_path):
+    js, rep = tmp_path / "b.json", tmp_path / "rep"
+    rc = main(["bench", "--scenarios", "1", "--seed", str(SEED), "--planners", "bengala",
+               "--jobs", "1", "--json", str(js), "--report", str(rep)])
+    out, _err = capsys.readouterr()
+    assert rc == 0
+    assert "1 scenarios (seed 43)" in out and f"wrote {js}" in out
+    doc = json.loads(js.read_text())
+    assert doc["command"].startswith("bengala bench --scenarios 1 --seed 43 --planners "
+                                     "bengala --jobs 1")
+    assert [r["name"] for r in doc["rows"]] == ["none-43"]
+    assert "| bengala |" in (rep / "report.md").read_text()
