@@ -5,9 +5,26 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 OUT     ?= out
 
-.PHONY: setup demo test test-thorough bench bench-quick bench-building clean
+# The web page's test (tests/host/test_web.py) drives Debian's headless Chromium; nothing is
+# downloaded at test time. `make setup` installs the two packages when they are missing (as
+# root, with apt-get), else says how to; without them that test is skipped.
+CHROMIUM     ?= /usr/bin/chromium
+CHROMEDRIVER ?= /usr/bin/chromedriver
+APT_GET      ?= apt-get
 
-setup: $(STAMP)
+.PHONY: setup browser demo test test-thorough bench bench-quick bench-building clean
+
+setup: $(STAMP) browser
+
+browser:
+	@if [ -x "$(CHROMIUM)" ] && [ -x "$(CHROMEDRIVER)" ]; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v $(firstword $(APT_GET)) >/dev/null; then \
+		echo "no $(CHROMIUM) or $(CHROMEDRIVER): installing Debian's chromium and chromium-driver"; \
+		$(APT_GET) update && $(APT_GET) install -y --no-install-recommends chromium chromium-driver; \
+	else \
+		echo "no $(CHROMIUM) or $(CHROMEDRIVER): tests/host/test_web.py will be skipped."; \
+		echo "  Install them with: sudo apt-get install --no-install-recommends chromium chromium-driver"; \
+	fi
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
