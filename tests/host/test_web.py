@@ -61,7 +61,7 @@ def browser(server):
     opts.binary_location = CHROMIUM
     for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
               "--disable-quic", "--no-first-run", "--disable-background-networking",
-              "--disable-component-update", "--disable-sync", "--window-size=1500,1000"):
+              "--disable-component-update", "--disable-sync", "--window-size=1400,1000"):
         opts.add_argument(a)
     profile = tempfile.mkdtemp(prefix="bengala-chromium-")
     opts.add_argument(f"--user-data-dir={profile}")
@@ -221,6 +221,10 @@ def test_an_order_from_the_form_runs_the_agv_moves_and_a_queued_one_cancels(serv
     button.click()
     wait(d, lambda d: row_state(d, oid2) == "cancelled", message="the cancel did not show")
     assert server.get(f"/orders/{oid2}").json()["state"] == "cancelled"
+    # the picture of the page (docs/web-page.png is one): the AGV on its way
+    shot = Path(os.environ.get("BENGALA_WEB_SCREENSHOT") or tmp_path / "page.png")
+    shot.parent.mkdir(parents=True, exist_ok=True)
+    assert d.save_screenshot(str(shot))
 
     # the first goes on to its point; page and server agree
     wait(d, lambda d: row_state(d, oid) == "done", message="the order never showed as done")
@@ -231,7 +235,4 @@ def test_an_order_from_the_form_runs_the_agv_moves_and_a_queued_one_cancels(serv
     path = d.find_element(By.ID, "path").get_attribute("points").split()
     assert len(path) > 10                                     # the way it went is drawn
 
-    shot = Path(os.environ.get("BENGALA_WEB_SCREENSHOT") or tmp_path / "page.png")
-    shot.parent.mkdir(parents=True, exist_ok=True)
-    assert d.save_screenshot(str(shot))
     assert script_errors(d) == []
