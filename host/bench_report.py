@@ -183,22 +183,21 @@ def plot_path_ratio(b: Bench, path: str) -> None:
     plt.close(fig)
 
 
-def plot_failure(b: Bench, index: int, planner: str, path: str, replay: str) -> None:
-    """One failed run: room, door, obstacles, the reference shortest path, the path taken
-    (contacts in red), bengala's charges, start (with heading) and goal."""
-    from sim.runner import make_world
+ZOOM_M = 3.5                 # side of the gallery's close-up [m]
 
+
+def _draw_run(ax, b: Bench, index: int, planner: str, world, hit, zoom: bool) -> None:
+    """Everything of a failed run on ``ax`` (labels only on the overview)."""
     s = b.scenario(index)
     run = b.failures[(index, planner)]
-    row = run.row
     scn = s.scenario
     fp = scn.floorplan
-    room = fp.rooms[0]
     R = fp.agv.radius
-    world = make_world(scn)
-    scale = 11.0 / max(room.length, room.width)
-    fig, ax = plt.subplots(figsize=(max(6.0, room.length * scale + 1.0),
-                                    max(3.6, room.width * scale + 1.4)))
+    colour = _COLOURS.get(planner, "tab:blue")
+
+    def lab(text):
+        return None if zoom else text
+
     for x1, y1, x2, y2 in world.wall_segments():
         ax.plot([x1, x2], [y1, y2], color="k", lw=2.5, solid_capstyle="butt")
     for ob in scn.obstacles:
@@ -207,44 +206,92 @@ def plot_failure(b: Bench, index: int, planner: str, path: str, replay: str) -> 
         else:
             ax.add_patch(PolygonPatch(ob.points, closed=True, fc="0.6", ec="k", lw=0.8))
     for d in fp.doors:
-        ax.plot(d.x, d.y, "s", color="tab:green", ms=7, label="door")
+        ax.plot(d.x, d.y, "s", color="tab:green", ms=7, label=lab("door"))
     ref = b.shortest.get(index)
     if ref is not None and len(ref) > 1:
-        ax.plot(ref[:, 0], ref[:, 1], "--", color="0.35", lw=1.0, label="shortest path")
+        ax.plot(ref[:, 0], ref[:, 1], "--", color="0.35", lw=1.0, label=lab("shortest path"))
     tr = run.traj
     if tr is not None and len(tr):
-        ax.plot(tr[:, 1], tr[:, 2], "-", color=_COLOURS.get(planner, "tab:blue"), lw=1.5,
-                label=f"{planner}'s path")
-        clr = world.clearance_many(tr[:, 1].astype(float), tr[:, 2].astype(float)) - R
-        hit = clr < 0
+        ax.plot(tr[:, 1], tr[:, 2], "-", color=colour, lw=1.5 if not zoom else 1.0,
+                label=lab(f"{planner}'s path"))
         if hit.any():
-            ax.plot(tr[hit, 1], tr[hit, 2], ".", color="red", ms=4, label="in contact")
-        ax.add_patch(CirclePatch((tr[-1, 1], tr[-1, 2]), R, fc=_COLOURS.get(planner, "tab:blue"),
-                                 alpha=0.35, label="at the end"))
+            ax.plot(tr[hit, 1], tr[hit, 2], ".", color="red", ms=4, label=lab("in contact"))
+        ax.add_patch(CirclePatch((tr[-1, 1], tr[-1, 2]), R, fc=colour, alpha=0.35,
+                                 label=lab("the body at the end")))
         marks = np.searchsorted(tr[:, 0], np.arange(10.0, float(tr[-1, 0]), 10.0))
         marks = marks[marks < len(tr)]
         if len(marks):
             ax.plot(tr[marks, 1], tr[marks, 2], "o", ms=3, mfc="white", mec="k", mew=0.6,
-                    label="every 10 s")
-            for k in marks[:: max(1, len(marks) // 12)]:
+                    label=lab("every 10 s (labelled)"))
+            for k in marks[:: 1 if zoom else max(1, len(marks) // 12)]:
                 ax.annotate(f"{tr[k, 0]:.0f}", (tr[k, 1], tr[k, 2]), fontsize=6,
-                            xytext=(3, 3), textcoords="offset points", color="0.3")
+                            xytext=(3, 3), textcoords="offset points", color="0.3",
+                            annotation_clip=True)
     if run.charges:
         c = np.array(run.charges)
         ax.plot(c[:, 0], c[:, 1], "+", color="tab:red", ms=8, mew=1.4,
-                label=f"charges ({len(c)})")
+                label=lab(f"charges ({len(c)})"))
     sx, sy = scn.start.building(fp)
     h = math.radians(scn.start.heading_deg)
     ax.add_patch(CirclePatch((sx, sy), R, fill=False, ec="k", lw=1.0))
     ax.annotate("", (sx + 0.5 * math.cos(h), sy + 0.5 * math.sin(h)), (sx, sy),
                 arrowprops={"arrowstyle": "->", "lw": 1.2})
-    ax.plot(sx, sy, "o", color="k", ms=4, label="start")
+    ax.plot(sx, sy, "o", color="k", ms=4, label=lab("start (heading)"))
     order = scn.orders[0]
     if isinstance(order, PointOrder):
         gx, gy = order.building(fp)
-        ax.plot(gx, gy, "*", color="tab:red", ms=14, label="goal")
+        ax.plot(gx, gy, "*", color="tab:red", ms=14, label=lab("goal"))
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+
+
+def plot_failure(b: Bench, index: int, planner: str, path: str, replay: str) -> None:
+    """One failed run: the whole room (walls with the door gap, obstacles, the reference
+    path, the path taken with a dot every 10 s, contacts in red, bengala's charges, start
+    with its heading, goal) and a ZOOM_M close-up where it went wrong: the first contact,
+    else where the body ended."""
+    from sim.runner import make_world
+
+    s = b.scenario(index)
+    run = b.failures[(index, planner)]
+    row = run.row
+    scn = s.scenario
+    room = scn.floorplan.rooms[0]
+    R = scn.floorplan.agv.radius
+    world = make_world(scn)
+    tr = run.traj
+    hit = np.zeros(0, bool)
+    focus = scn.start.building(scn.floorplan)
+    where = "where it ended"
+    if tr is not None and len(tr):
+        hit = world.clearance_many(tr[:, 1].astype(float), tr[:, 2].astype(float)) - R < 0
+        if hit.any():
+            k, where = int(np.argmax(hit)), "the first contact"
+        else:             # where it lingered: the most samples within 0.5 m
+            xy = tr[:, 1:3].astype(float)
+            near = (np.hypot(xy[:, None, 0] - xy[None, :, 0],
+                             xy[:, None, 1] - xy[None, :, 1]) < 0.5).sum(axis=1)
+            k = int(np.argmax(near))
+            where = f"where it spent the longest ({near[k] / len(tr):.0%} of the run)"
+        focus = (float(tr[k, 1]), float(tr[k, 2]))
+    if room.length >= room.width:     # the room on top, the close-up below
+        ow, oh = 9.0, max(1.5, 9.0 * room.width / room.length)
+        fig, (ax, az) = plt.subplots(2, 1, figsize=(ow + 2.4, oh + 5.2 + 1.4),
+                                     height_ratios=(oh, 5.2))
+    else:                             # side by side
+        oh, ow = 8.0, max(1.2, 8.0 * room.length / room.width)
+        fig, (ax, az) = plt.subplots(1, 2, figsize=(ow + 5.6 + 2.8, oh + 1.4),
+                                     width_ratios=(ow, 5.6))
+    _draw_run(ax, b, index, planner, world, hit, zoom=False)
+    ax.set_xlim(-0.3, room.length + 0.3)
+    ax.set_ylim(-0.3, room.width + 0.3)
+    _draw_run(az, b, index, planner, world, hit, zoom=True)
+    az.set_xlim(focus[0] - ZOOM_M / 2, focus[0] + ZOOM_M / 2)
+    az.set_ylim(focus[1] - ZOOM_M / 2, focus[1] + ZOOM_M / 2)
+    az.set_title(f"close-up: {where}", fontsize=8)
     clr = row["min_clearance_m"]
-    ax.set_title(f"{planner}: {s.name} ({s.shape} {room.length:g} x {room.width:g} m, "
+    fig.suptitle(f"{planner}: {s.name} ({s.shape} {room.length:g} x {room.width:g} m, "
                  f"{row['order']} order, {row['obstacles']} obstacles)\n{row['outcome']}, "
                  f"{row['collisions']} collisions, min clearance "
                  f"{'-' if clr is None else format(clr, '.3f')} m, {_num(row['time_s'], '.1f')} "
@@ -255,14 +302,9 @@ def plot_failure(b: Bench, index: int, planner: str, path: str, replay: str) -> 
                  + f"\nreplay: {replay}", fontsize=8)
     handles, labels = ax.get_legend_handles_labels()
     seen = dict(zip(labels, handles))
-    ax.legend(seen.values(), seen.keys(), loc="upper left", fontsize=7, framealpha=0.8,
-              bbox_to_anchor=(1.01, 1.0))
-    ax.set_aspect("equal")
-    ax.set_xlim(-0.3, room.length + 0.3)
-    ax.set_ylim(-0.3, room.width + 0.3)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    fig.savefig(path, dpi=90, bbox_inches="tight")
+    fig.tight_layout(rect=(0, 0, 0.84, 0.93))
+    fig.legend(seen.values(), seen.keys(), loc="center right", fontsize=7, framealpha=0.8)
+    fig.savefig(path, dpi=80)
     plt.close(fig)
 
 
