@@ -4,8 +4,10 @@
     bengala serve --serial PORT --floorplan FILE [--baud N]               a real AGV's modem
         [--host 127.0.0.1] [--port 8080] [--state DIR] [--tokens FILE] [--open-read]
 
-* The table image is built from the floorplan at start-up (0.7 s for the office) and
-  uploaded to the AGV whenever it holds tables of another CRC.
+* The table image is built from the floorplan at start-up (0.7 s for the office), or read
+  from ``--tables IMAGE`` (``bengala tables build``; refused unless its rooms, doors and
+  radius are the floorplan's), and uploaded to the AGV whenever it holds tables of another
+  CRC.
 * ``--sim`` starts ``python -m sim.agv FILE`` (a floorplan, or a scenario with unknown
   obstacles) in a child process on a pty and serves it as it would a serial port: the
   server's side is exactly the one of ``--serial``.
@@ -117,6 +119,37 @@ class SimChild:
         self.log.close()
 
 
+def image_for(fp, path: str | None, say=print) -> bytes:
+    """The building's table image: built, or read from ``path`` and checked against ``fp``.
+
+    :raises InputError: a file that is no image, or the image of another building
+    """
+    from host.tables import build_image
+    from shared.tableformat import Image, ImageError
+
+    if path is None:
+        t0 = time.perf_counter()
+        image = build_image(fp)
+        say(f"tables for {fp.name!r}: {len(image)} bytes, built in "
+            f"{time.perf_counter() - t0:.2f} s")
+        return image
+    try:
+        image = Path(path).read_bytes()
+        img = Image(image)
+    except OSError as e:
+        raise InputError(f"--tables: {e.strerror}: {path}") from None
+    except ImageError as e:
+        raise InputError(f"--tables: {path}: {e}") from None
+    rooms = [(round(r.x * 1000), round(r.y * 1000), round(r.length * 1000),
+              round(r.width * 1000)) for r in fp.rooms]
+    if (img.room_names != [r.id for r in fp.rooms] or [tuple(r) for r in img.rooms] != rooms
+            or len(img.doors) != len(fp.doors) or img.radius_mm != round(fp.agv.radius * 1000)):
+        raise InputError(f"--tables: {path} is not the image of {fp.name!r} (rooms, doors or "
+                         "radius differ): build it with bengala tables build")
+    say(f"tables for {fp.name!r}: {len(image)} bytes, from {path}")
+    return image
+
+
 def run(args, say=print) -> int:
     """The command, from parsed arguments (host/cli.py). :return: exit status"""
     import uvicorn
@@ -125,7 +158,6 @@ def run(args, say=print) -> int:
     from host.dispatch import Dispatcher, EventHub
     from host.floorplan import load_floorplan
     from host.orders import OrderStore
-    from host.tables import build_image
     from host.upload import SerialTransport
 
     if (args.sim is None) == (args.serial is None):
@@ -141,9 +173,7 @@ def run(args, say=print) -> int:
     else:
         fp = load_floorplan(args.floorplan)
     tokens = Tokens(load_tokens(args.tokens, state, say))
-    t0 = time.perf_counter()
-    image = build_image(fp)
-    say(f"tables for {fp.name!r}: {len(image)} bytes, built in {time.perf_counter() - t0:.2f} s")
+    image = image_for(fp, args.tables, say)
     store = OrderStore(state / "orders.sqlite3")
     c = store.counts()
     say(f"queue {state / 'orders.sqlite3'}: " + ", ".join(f"{k} {v}" for k, v in c.items()))
@@ -186,6 +216,9 @@ def add_parser(sub) -> None:
     p.add_argument("--serial", metavar="PORT", help="the AGV's radio modem, e.g. /dev/ttyUSB0")
     p.add_argument("--floorplan", metavar="FILE", help="the building (with --serial)")
     p.add_argument("--baud", type=int, default=115200, metavar="N")
+    p.add_argument("--tables", metavar="IMAGE",
+                   help="the building's table image (bengala tables build); default: built "
+                        "from the floorplan at start-up")
     p.add_argument("--host", default="127.0.0.1",
                    help="address to listen on (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=DEFAULT_PORT, help="TCP port (default 8080)")

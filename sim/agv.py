@@ -247,6 +247,8 @@ class SimulatedAgv:
             self.hal.service()
         self.drive.service()
         self.drive.advance(self.agv.period_s)
+        while self.sim_bus.recv(timeout=0) is not None:
+            pass                                # the SYNC source hears every frame: drop them
         self.steps += 1
         p = self._planner
         if p is not None and p.hold != self._held:

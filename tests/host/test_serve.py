@@ -32,8 +32,11 @@ def office():
 
 
 def test_three_orders_at_once_run_one_after_another_each_reaching_its_point(tmp_path, office):
-    fp, _ = office
-    srv = Server(tmp_path, "--sim", OFFICE, "--sim-speed", "0", "--sim-start", "lab:1.0,3.0")
+    fp, image = office
+    tables = tmp_path / "office.tables"
+    tables.write_bytes(image)
+    srv = Server(tmp_path, "--sim", OFFICE, "--sim-speed", "0", "--sim-start", "lab:1.0,3.0",
+                 "--tables", str(tables))
     try:
         srv.wait_up()
         goals = [("office3", 2.0, 1.5), ("hall", 3.0, 2.0), ("lab", 2.0, 2.5)]
@@ -58,6 +61,7 @@ def test_three_orders_at_once_run_one_after_another_each_reaching_its_point(tmp_
             gx, gy = fp.to_building(room, x, y)
             assert math.hypot(arrived[i][0] - gx, arrived[i][1] - gy) < 0.05, (i, arrived[i])
         assert srv.get("/agv").json()["link"]["state"] == "up"
+        assert "from " + str(tables) in srv.log()
     finally:
         srv.stop()
 
@@ -134,9 +138,11 @@ def test_tables_are_uploaded_when_the_agv_holds_others(tmp_path, office):
         assert crcs[-1] == f"{d.crc:08x}" and len(crcs) == 2       # lab's, then the office's
         assert [k for _, k, _ in hub.since(0)].count("tables") == 1
     finally:
-        d.stop()
-        agv.stop()
-        store.close()
+        try:
+            d.stop()
+        finally:
+            agv.stop()
+            store.close()
 
 
 def test_a_refused_order_fails_with_the_agvs_reason_and_the_next_runs(tmp_path, office):
@@ -152,9 +158,11 @@ def test_a_refused_order_fails_with_the_agvs_reason_and_the_next_runs(tmp_path, 
         assert b.state == "failed" and "unknown room" in b.reason, b
         assert store.get(good.id).state == "done"
     finally:
-        d.stop()
-        agv.stop()
-        store.close()
+        try:
+            d.stop()
+        finally:
+            agv.stop()
+            store.close()
 
 
 def test_cancel_in_flight_stops_the_agv(tmp_path, office):
@@ -173,9 +181,11 @@ def test_cancel_in_flight_stops_the_agv(tmp_path, office):
         wait(lambda: any(e[1] == "idle" for e in agv.events("order")), 10, "AGV idle")
         assert not any(e[1] == "arrived" for e in agv.events("order"))
     finally:
-        d.stop()
-        agv.stop()
-        store.close()
+        try:
+            d.stop()
+        finally:
+            agv.stop()
+            store.close()
 
 
 def test_link_loss_holds_the_order_and_dispatch_resumes_when_it_is_back(tmp_path, office):
@@ -204,6 +214,8 @@ def test_link_loss_holds_the_order_and_dispatch_resumes_when_it_is_back(tmp_path
         assert store.get(first.id).sends == 1               # not sent again
         assert [int(e[0]) for e in agv.events("accept")] == [first.id, second.id]
     finally:
-        d.stop()
-        agv.stop()
-        store.close()
+        try:
+            d.stop()
+        finally:
+            agv.stop()
+            store.close()
