@@ -449,3 +449,43 @@ def test_micropython_station_gives_the_same_replies(tmp_path):
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stdout + r.stderr
     assert r.stdout.split() == [w.hex() for w in want]
+
+
+def test_cancel_stops_the_planner_with_reason_cancelled():
+    from firmware.planner import CANCELLED
+    st, rq = station()
+    st.planner.set_pose(1_000_000, 3_000_000, 0)
+    rq(L.ORDER, order_id=3, room="lab", x_mm=8000, y_mm=3000)
+    st.planner.step()
+    assert P.motor_cmd_ok(st.planner.cmd)
+    assert rq(L.CANCEL, order_id=3).type == L.ACK
+    assert (st.planner.state, st.planner.reason) == (P.STATE_IDLE, CANCELLED)
+    st.planner.step()
+    assert (P.get_s16(st.planner.cmd, P.MC_SPEED), st.planner.cmd[P.MC_MODE]) == (0, P.MODE_STOP)
+    t = L.decode(st.telemetry())
+    assert (t.order_id, t.state, t.reason) == (3, P.STATE_IDLE, CANCELLED)
+
+
+def test_a_link_given_order_is_held_while_the_host_is_quiet_and_resumes():
+    from firmware.planner import PH_HELD
+    st, rq = station()
+    p = st.planner
+    p.set_pose(1_000_000, 3_000_000, 0)
+    limit = st.cfg.link_hold_ms
+    assert st.quiet(10 * limit) == 0                 # no order from the link: nothing to hold
+    rq(L.ORDER, order_id=4, room="lab", x_mm=8000, y_mm=3000)
+    assert st.quiet(limit - 1) == 0 and p.hold == 0
+    p.step()
+    assert p.cmd[P.MC_MODE] == P.MODE_DRIVE          # driving (no IR frames: backing off)
+    assert P.get_s16(p.cmd, P.MC_SPEED) != 0
+    assert st.quiet(limit) == 1 and p.hold == 1
+    p.step()
+    assert (P.get_s16(p.cmd, P.MC_SPEED), p.cmd[P.MC_MODE]) == (0, P.MODE_STOP)
+    assert p.state == P.STATE_DRIVING                # the order is kept
+    t = L.decode(st.telemetry())
+    assert t.phase & PH_HELD and t.order_id == 4
+    assert st.quiet(0) == 0 and p.hold == 0          # heard again: drive on
+    p.step()
+    assert p.cmd[P.MC_MODE] == P.MODE_DRIVE and not L.decode(st.telemetry()).phase & PH_HELD
+    st.cfg.link_hold_ms = 0                          # 0: never hold
+    assert st.quiet(10 ** 9) == 0
