@@ -49,14 +49,14 @@ def parse_tokens(text: str, source: str) -> dict[str, str]:
         elif len(parts) == 2:
             name, tok = parts
         else:
-            raise InputError(f"{source}:{n}: expected 'NAME TOKEN' or 'TOKEN'")
+            raise InputError(f"{source}:{n}", "", "expected 'NAME TOKEN' or 'TOKEN'")
         if len(tok) < 16:
-            raise InputError(f"{source}:{n}: token {name!r} is shorter than 16 characters")
+            raise InputError(f"{source}:{n}", "", f"token {name!r} is shorter than 16 characters")
         if name in out:
-            raise InputError(f"{source}:{n}: token name {name!r} given twice")
+            raise InputError(f"{source}:{n}", "", f"token name {name!r} given twice")
         out[name] = tok
     if not out:
-        raise InputError(f"{source}: no tokens")
+        raise InputError(f"{source}", "", "no tokens")
     return out
 
 
@@ -65,7 +65,7 @@ def load_tokens(path: str | None, state: Path, say=print) -> dict[str, str]:
         try:
             text = Path(path).read_text(encoding="utf-8")
         except OSError as e:
-            raise InputError(f"--tokens: {e.strerror}: {path}") from None
+            raise InputError("--tokens", "", f"{e.strerror}: {path}") from None
         return parse_tokens(text, path)
     env = os.environ.get(TOKENS_ENV)
     if env:
@@ -96,16 +96,17 @@ class SimChild:
         root = str(Path(__file__).resolve().parent.parent)
         env = dict(os.environ)
         env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
-        self.log = open(state / "sim-agv.log", "a", encoding="utf-8")
+        self.log = open(state / "sim-agv.log", "a", encoding="utf-8")  # noqa: SIM115 (lives with the child)
         self.proc = subprocess.Popen(cmd, stdout=self.log, stderr=subprocess.STDOUT, env=env)
         end = time.monotonic() + 30
         while not link.exists():
             if self.proc.poll() is not None:
-                raise InputError(f"--sim: the simulated AGV exited ({self.proc.returncode}); "
+                raise InputError("--sim", "", f"the simulated AGV exited "
+                                 f"({self.proc.returncode}); "
                                  f"see {state / 'sim-agv.log'}")
             if time.monotonic() > end:
                 self.close()
-                raise InputError("--sim: the simulated AGV did not start within 30 s")
+                raise InputError("--sim", "", "the simulated AGV did not start within 30 s")
             time.sleep(0.05)
         self.path = link.read_text().strip()
 
@@ -137,14 +138,15 @@ def image_for(fp, path: str | None, say=print) -> bytes:
         image = Path(path).read_bytes()
         img = Image(image)
     except OSError as e:
-        raise InputError(f"--tables: {e.strerror}: {path}") from None
+        raise InputError("--tables", "", f"{e.strerror}: {path}") from None
     except ImageError as e:
-        raise InputError(f"--tables: {path}: {e}") from None
+        raise InputError("--tables", "", f"{path}: {e}") from None
     rooms = [(round(r.x * 1000), round(r.y * 1000), round(r.length * 1000),
               round(r.width * 1000)) for r in fp.rooms]
     if (img.room_names != [r.id for r in fp.rooms] or [tuple(r) for r in img.rooms] != rooms
             or len(img.doors) != len(fp.doors) or img.radius_mm != round(fp.agv.radius * 1000)):
-        raise InputError(f"--tables: {path} is not the image of {fp.name!r} (rooms, doors or "
+        raise InputError("--tables", "", f"{path} is not the image of {fp.name!r} (rooms, "
+                         "doors or "
                          "radius differ): build it with bengala tables build")
     say(f"tables for {fp.name!r}: {len(image)} bytes, from {path}")
     return image
@@ -161,11 +163,11 @@ def run(args, say=print) -> int:
     from host.upload import SerialTransport
 
     if (args.sim is None) == (args.serial is None):
-        raise InputError("serve: give --sim FILE or --serial PORT (one of them)")
+        raise InputError("serve", "", "give --sim FILE or --serial PORT (one of them)")
     if args.serial is not None and args.floorplan is None:
-        raise InputError("serve: --serial needs --floorplan FILE (the building it drives in)")
+        raise InputError("serve", "", "--serial needs --floorplan FILE (the building it drives in)")
     if not 0 < args.port < 65536:
-        raise InputError(f"--port: {args.port} is not a TCP port (1-65535)")
+        raise InputError("--port", "", f"{args.port} is not a TCP port (1-65535)")
     state = Path(args.state)
     if args.sim is not None:
         from sim.agv import load_world

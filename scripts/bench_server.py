@@ -40,7 +40,7 @@ def free_port() -> int:
 
 def pct(xs, p):
     xs = sorted(xs)
-    return xs[min(len(xs) - 1, int(round(p / 100 * (len(xs) - 1))))]
+    return xs[min(len(xs) - 1, round(p / 100 * (len(xs) - 1)))]
 
 
 def one_run(clients: int, orders: int, folder: Path, tables: Path) -> dict:

@@ -129,7 +129,7 @@ def load_world(path: str) -> tuple[Floorplan, Scenario]:
         return scn.floorplan, scn
     fp = load_floorplan(path)
     if not fp.rooms:
-        raise InputError(f"{path}: rooms: the floorplan has no rooms")
+        raise InputError(path, "rooms", "the floorplan has no rooms")
     r = fp.rooms[0]
     scn = Scenario(source=path, floorplan_path=path, floorplan=fp,
                    start=Start(r.id, r.length / 2, r.width / 2, 0.0), orders=(),
@@ -145,9 +145,9 @@ def parse_start(text: str, fp: Floorplan) -> Start:
         if len(v) not in (2, 3):
             raise ValueError
     except ValueError:
-        raise InputError(f"--start: {text!r} is not ROOM:X,Y or ROOM:X,Y,HEADING") from None
+        raise InputError("--start", "", f"{text!r} is not ROOM:X,Y or ROOM:X,Y,HEADING") from None
     if room not in {r.id for r in fp.rooms}:
-        raise InputError(f"--start: no room {room!r} in the floorplan")
+        raise InputError("--start", "", f"no room {room!r} in the floorplan")
     return Start(room, v[0], v[1], v[2] if len(v) == 3 else 0.0)
 
 
@@ -186,10 +186,10 @@ class SimulatedAgv:
             try:
                 self.slots.install(0, image)
             except SlotError as e:
-                raise InputError(f"tables: {e.text}") from None
+                raise InputError("tables", "", f"{e.text}") from None
         self.station = _Station(self.slots, self.cfg)
         self.station.on_accept = lambda m: self.say(
-            "accept %d %s %d %d" % (m.order_id, m.room, m.x_mm, m.y_mm))
+            f"accept {m.order_id} {m.room} {m.x_mm} {m.y_mm}")
         self.port = PtyMaster()
         self.link = SerialLink(self.port, self.station, telemetry_ms)
         self.world = make_world(scn)
@@ -232,7 +232,7 @@ class SimulatedAgv:
         if p.room < 0:                          # a fresh image: the true pose, as at start-up
             p.set_pose(round(b.x * 1e6), round(b.y * 1e6),
                        round(b.heading / (2 * math.pi) * 65536) & 0xFFFF)
-        self.say("tables %08x %d" % (self.slots.crc, self.slots.size))
+        self.say(f"tables {self.slots.crc:08x} {self.slots.size}")
 
     def period(self) -> None:
         """One control period: the link, SYNC, the nodes and the planner, the body moves."""
@@ -253,14 +253,14 @@ class SimulatedAgv:
         p = self._planner
         if p is not None and p.hold != self._held:
             self._held = p.hold
-            self.say("%s %d" % ("held" if p.hold else "resumed", self.station.order_id))
+            self.say(f"{'held' if p.hold else 'resumed'} {self.station.order_id}")
         if p is not None:
             now = (self.station.order_id, p.state)
             if now != self._said and self.station.order_id:
                 self._said = now
-                self.say("order %d %s %.3f %.3f %s" % (
-                    now[0], STATE_NAMES.get(p.state, str(p.state)), self.body.x, self.body.y,
-                    self.fp.rooms[p.room].id if p.room >= 0 else "-"))
+                room = self.fp.rooms[p.room].id if p.room >= 0 else "-"
+                self.say(f"order {now[0]} {STATE_NAMES.get(p.state, p.state)} "
+                         f"{self.body.x:.3f} {self.body.y:.3f} {room}")
 
     def run(self, until=None, watch_parent: bool = False) -> None:
         """Run periods until ``until()`` is true (or forever), paced by ``speed``."""
@@ -301,9 +301,9 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     try:
         if a.speed < 0 or not math.isfinite(a.speed):
-            raise InputError(f"--speed: {a.speed} is not >= 0")
+            raise InputError("--speed", "", f"{a.speed} is not >= 0")
         if a.telemetry <= 0:
-            raise InputError(f"--telemetry: {a.telemetry} is not a period > 0 ms")
+            raise InputError("--telemetry", "", f"{a.telemetry} is not a period > 0 ms")
         fp, scn = load_world(a.file)
         if a.start:
             scn = Scenario(scn.source, scn.floorplan_path, fp, parse_start(a.start, fp),
@@ -314,7 +314,7 @@ def main(argv: list[str] | None = None) -> int:
                 with open(a.tables, "rb") as f:
                     image = f.read()
             except OSError as e:
-                raise InputError(f"--tables: {e.strerror}: {a.tables}") from None
+                raise InputError("--tables", "", f"{e.strerror}: {a.tables}") from None
         agv = SimulatedAgv(scn, image, a.speed, a.telemetry)
     except InputError as e:
         print(f"sim-agv: {e}", file=sys.stderr)

@@ -24,6 +24,7 @@ import threading
 import time
 
 import httpx
+
 from host.floorplan import load_floorplan
 from host.tables import build_image
 from tests.host.serverproc import Server, SimAgv
@@ -103,7 +104,7 @@ def test_sigkill_at_random_moments_loses_and_repeats_nothing(tmp_path):
                          "--tables", str(tables), token=token)
         try:
             srv.wait_up()
-            for name, keys in pending.items():
+            for keys in pending.values():
                 for key in list(keys):
                     room, x, y = POINTS[sum(map(ord, key)) % len(POINTS)]
                     r = srv.post("/orders", {"room": room, "x": x, "y": y, "note": key},

@@ -9,6 +9,7 @@ the firmware's own link station and planner behind it.
   back, then the order is finished and the next one runs.
 """
 
+import itertools
 import math
 import threading
 import time
@@ -51,7 +52,7 @@ def test_three_orders_at_once_run_one_after_another_each_reaching_its_point(tmp_
         hist = [srv.get(f"/orders/{i}").json()["transitions"] for i in ids]
         for h in hist:
             assert [t["state"] for t in h] == ["queued", "dispatched", "running", "done"]
-        for a, b in zip(hist, hist[1:]):            # the next only after the previous is done
+        for a, b in itertools.pairwise(hist):       # the next only after the previous is done
             assert b[1]["at"] >= a[-1]["at"]
         agv = SimAgvLog(srv.state / "sim-agv.log")
         assert [int(e[0]) for e in agv.events("accept")] == ids      # each sent once, in order
