@@ -45,6 +45,7 @@ demo: setup
 	$(BIN)/bengala sim examples/office-delivery.toml --json $(OUT)/office-run.json \
 		--plot $(OUT)/office-run.png
 	$(BIN)/bengala sim examples/office-blocked.toml --plot $(OUT)/office-blocked.png
+	$(BIN)/python scripts/web_screenshot.py $(OUT)/web-page.png
 	@echo "figures and results are in $(OUT)/"
 
 test: setup
