@@ -283,7 +283,7 @@ def create_app(store: OrderStore, fp: Floorplan, tokens: Tokens,
             seq = max(0, hub.seq - 1)           # the latest event first, then what comes
             idle = 0.0
             yield "retry: 2000\n\n"
-            while not await request.is_disconnected():
+            while not hub.closed and not await request.is_disconnected():
                 evs = hub.since(seq)
                 for s, kind, data in evs:
                     seq = s

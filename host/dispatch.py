@@ -44,12 +44,17 @@ STATE_NAMES = {P.STATE_IDLE: "idle", P.STATE_DRIVING: "driving", P.STATE_ARRIVED
                P.STATE_FAULT: "fault", P.STATE_UNREACHABLE: "unreachable",
                P.STATE_SAFE_STOP: "safe stop"}
 PHASE_NAMES = ("room", "doorway", "goal")
-PATH_POINTS = 2000          # AGV poses kept for the page (a few minutes of telemetry)
+PATH_POINTS = 2000          # AGV positions kept for the page (the last 100 m or more)
+PATH_STEP_M = 0.05          # a position is kept when 5 cm (L1) from the last one kept
 MAX_CHARGES_KEPT = 256      # charge positions remembered per room for the page
 
 
 def _reason(code: int) -> str:
     return REASONS[code] if 0 <= code < len(REASONS) else f"error {code}"
+
+
+class _Halted(Exception):
+    """The dispatcher is stopping in the middle of something long (an upload)."""
 
 
 class EventHub:
@@ -59,6 +64,7 @@ class EventHub:
     """
 
     def __init__(self, keep: int = 1000) -> None:
+        self.closed = False                     # set at shutdown: the streams end
         self._lock = threading.Lock()
         self._events: collections.deque[tuple[int, str, dict]] = collections.deque(maxlen=keep)
         self.seq = 0
@@ -152,6 +158,8 @@ class Dispatcher(threading.Thread):
                 self._set_link("connecting")
                 t = self.open_transport()
                 self._session(t)
+            except _Halted:
+                self._set_link("down", "stopped")
             except (NoAnswer, OSError) as e:
                 self._set_link("down", str(e))
             except UploadError as e:            # the AGV refused the tables: say why, retry
@@ -214,6 +222,8 @@ class Dispatcher(threading.Thread):
         def progress(n: int) -> None:
             self.state.upload_done = n
             self._heard()
+            if self._halt.is_set():
+                raise _Halted                   # stopping: the AGV resumes it next time
 
         while True:
             try:
@@ -310,8 +320,11 @@ class Dispatcher(threading.Thread):
         self._tel_count += 1
         tel = self._telemetry(m)
         self.state.telemetry = tel
-        if tel["building"] is not None:
-            self.state.path.append(tuple(tel["building"][:2]))
+        b = tel["building"]
+        if b is not None:
+            path = self.state.path              # a point where it moved, not every message
+            if not path or abs(path[-1][0] - b[0]) + abs(path[-1][1] - b[1]) >= PATH_STEP_M:
+                path.append((b[0], b[1]))
         if tel["room"] is not None and tel["charges_near"]:
             seen = self.state.charges.setdefault(tel["room"], {})
             for p in tel["charges_near"]:

@@ -25,7 +25,6 @@ import secrets
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -189,12 +188,18 @@ def run(args, say=print) -> int:
     hub = EventHub()
     disp = Dispatcher(store, fp, image, lambda: SerialTransport.open(port_path, baud), hub)
     app = create_app(store, fp, tokens, disp, hub, open_read=args.open_read)
-    server = uvicorn.Server(uvicorn.Config(app, host=args.host, port=args.port,
-                                           log_level="warning", access_log=False))
+
+    class Server(uvicorn.Server):
+        def handle_exit(self, sig, frame):      # Ctrl-C, SIGTERM (uvicorn installs it)
+            hub.closed = True                   # the event streams end: nothing holds it up
+            if self.should_exit and sig == signal.SIGINT:
+                self.force_exit = True          # a second Ctrl-C
+            self.should_exit = True             # (not re-raised: the cleanup below runs)
+
+    server = Server(uvicorn.Config(app, host=args.host, port=args.port, log_level="warning",
+                                   access_log=False, timeout_graceful_shutdown=3))
     disp.start()
     say(f"serving on http://{args.host}:{args.port}/ (API: /openapi.json), Ctrl-C to stop")
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, lambda *_: setattr(server, "should_exit", True))
     try:
         server.run()
     finally:

@@ -274,9 +274,11 @@ class SimulatedAgv:
                 return
             if self.speed > 0:
                 ahead = (self.steps - s0) * dt / self.speed - (time.monotonic() - t0)
-                if ahead > 0:
-                    time.sleep(ahead)
-                elif ahead < -1.0:              # fell behind (a busy machine): do not race
+                while ahead > 0:                # between periods the link is served, as a
+                    if not self.link.poll():    # UART's interrupt would: an upload is not
+                        self.port.wait(min(5, ahead * 1000))    # held to 512 B a period
+                    ahead = (self.steps - s0) * dt / self.speed - (time.monotonic() - t0)
+                if ahead < -1.0:                # fell behind (a busy machine): do not race
                     t0 = time.monotonic()
                     s0 = self.steps
 
