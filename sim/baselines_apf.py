@@ -7,7 +7,11 @@ away. Repulsive (FIRAS) from every obstacle point felt so far (the stick's echoe
 
     U_rep = eta/2 (1/rho - 1/rho0)^2   for rho <= rho0, else 0
 
-where rho is the clearance of the body (centre distance - R). The AGV steers along -grad U
+where rho is the clearance of the body (centre distance - R), times (d / goal_m)^2 within
+``goal_m`` of the target (d: the distance to it), the factor of Ge and Cui (Autonomous Robots
+9, 2000) that keeps the target the minimum when obstacles, or a door's jambs, stand near it
+("goals non-reachable with obstacles nearby"); like them we drop the small extra pull toward
+the target that the factor's own gradient adds. The AGV steers along -grad U
 with the firmware's speed law (slower when turning hard or near a reading). A door's target is
 the middle of the opening on the wall line, so the pull goes through the door. Gains from a
 sweep over seeded random rooms (docs/baselines.md, scripts/bench_baselines.py --sweep).
@@ -28,9 +32,11 @@ from sim.baselines_core import (APPROACH_PER_S, KnownRoom, Limits, PointMemory, 
 class ApfGains:
     k_att: float = 1.0        # attractive gain [1/m^2 ... per m within d_star]
     d_star: float = 1.0       # quadratic within this distance of the target [m]
-    eta: float = 0.02         # repulsive gain [m]
-    rho0: float = 0.40        # influence distance of an obstacle, from the body's rim [m]
+    eta: float = 0.08         # repulsive gain [m]
+    rho0: float = 0.80        # influence distance of an obstacle, from the body's rim [m]
     rho_min: float = 0.02     # clearances below this count as this (no division by 0) [m]
+    goal_m: float = 1.0       # within this of the target the repulsion fades as (d/goal_m)^2
+    #                           (Ge and Cui's goal-distance factor; 0: off) [m]
 
 
 GAINS = ApfGains()
@@ -72,7 +78,8 @@ class Apf:
         inside = rho < g.rho0
         if inside.any():
             r = np.maximum(rho[inside], g.rho_min)
-            mag = g.eta * (1.0 / r - 1.0 / g.rho0) / (r * r)
+            fade = min(1.0, d / g.goal_m) ** 2 if g.goal_m > 0 else 1.0
+            mag = fade * g.eta * (1.0 / r - 1.0 / g.rho0) / (r * r)
             ux = (x - q[inside, 0]) / np.maximum(dist[inside], 1e-9)
             uy = (y - q[inside, 1]) / np.maximum(dist[inside], 1e-9)
             fx += float(np.dot(mag, ux))

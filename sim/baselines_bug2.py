@@ -1,17 +1,18 @@
 """Baseline (b): Bug2 (Lumelsky and Stepanov, Algorithmica 2, 1987).
 
 The m-line runs from where the AGV starts to the target (a point, or the middle of a door's
-opening on the wall line). The AGV drives along it; when the stick feels an obstacle in its
-way (an echo off no known wall, within ``hit_m`` ahead of the rim and within the body's width
-of the way), it records the hit point H and follows the obstacle's boundary: it keeps the
-obstacle on the side it felt it on (on the right when the echoes came from the right, else
-on the left) at ``follow_m`` from the rim, steering along the tangent of the nearest point
-of its model (the stick's points kept so far, and the known walls, which count as obstacles
-while following, with the openings of the doors that are not the target closed) and turning away when an echo ahead is closer than ``front_m``. It leaves
-the boundary where it meets the m-line again closer to the target than H, with the way toward
-the target free of points. Back within ``loop_m`` of H after going around (at least
-``loop_travel_m`` of boundary, having been farther than ``loop_away_m`` from H): the target
-is unreachable.
+opening on the wall line). The AGV drives along it (pure pursuit of a point ``lookahead_m``
+ahead on it); when the stick feels an obstacle in its way (an echo off no known wall, within
+``hit_m`` ahead of the rim and within the body's width of the way), it records the hit point
+H and follows the obstacle's boundary: it keeps the obstacle on the side it felt it on (on the
+right when the echoes came from the right, else on the left) at ``follow_m`` from the rim
+(``corner_m`` more around a corner the fan cannot see), steering along the tangent at the
+boundary point of its model (the stick's points kept so far, and the known walls, which count
+as obstacles while following, the openings of doors that are not the target closed) and
+turning away when an echo ahead is closer than ``front_m``. It leaves the boundary where it
+meets the m-line again closer to the target than H, with the way toward the target free of
+points. Back within ``loop_m`` of H after going around (at least ``loop_travel_m`` of
+boundary, having been farther than ``loop_away_m`` from H): the target is unreachable.
 """
 
 from __future__ import annotations

@@ -67,8 +67,7 @@ def test_the_potential_field_is_trapped_in_a_u_that_the_harmonic_field_leaves():
     apf = run_baseline("apf", scn)
     assert not apf.reached and apf.outcome in ("timeout", "stalled")
     assert apf.collisions == 0
-    x = apf.traj[-1, 1]
-    assert 2.0 < x < 3.75                        # still in (or at the mouth of) the U
+    assert apf.traj[:, 1].max() < 3.9              # it never got past the U
     exact = run_baseline("exact", scenario([U]))
     assert exact.reached and exact.collisions == 0
     assert exact.solves > 1                        # re-solved as the stick found the U
