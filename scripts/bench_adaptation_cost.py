@@ -12,7 +12,12 @@ load, ratios measured in the same process much less. docs/cost.md has the figure
 reading.
 
 Usage: python scripts/bench_adaptation_cost.py [--reps 5] [--grids lab-10,lab-5,...]
-       [--json FILE] [--markdown FILE] [--bench-json FILE]
+       [--instructions | --only-instructions] [--json FILE] [--markdown FILE]
+       [--bench-json FILE] [--no-accuracy]
+
+About 12 minutes on this PC; ``--instructions`` adds ~6 (valgrind): instruction counts per
+operation, which no other engineer's load moves. Then a comparison of the descent directions
+(CPython, ~10 s).
 
 ``--bench-json``: a results file of ``bengala bench`` / scripts/bench_one_room.py (a list of
 runs with ``charges`` and ``time_s``, or an object holding such a list under ``runs``): adds a
@@ -23,8 +28,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import random
+import re
 import shutil
 import statistics
 import subprocess
@@ -43,6 +50,7 @@ COUNTS = [0, 1, 4, 16, 64]
 STEPS = 3000
 PERIOD_S = 0.02
 HEAP = "256M"                   # the unix port's default heap (2 MB) cannot hold the 2.5 cm grid
+IR_HEAP = "32M"                 # under valgrind: every gc.collect() sweeps the whole heap
 # name: (length, width, spacing, door wall, door centre along it, door width) [m]
 GRIDS = {
     "lab-10": (10.0, 6.0, 0.10, "E", 3.0, 1.0),
@@ -51,7 +59,7 @@ GRIDS = {
     "corridor-10": (30.0, 2.0, 0.10, "E", 1.0, 1.0),
     "corridor-5": (30.0, 2.0, 0.05, "E", 1.0, 1.0),
 }
-IMAGES_UP_TO = 200_000          # nodes of the bengala-kernel phi table (16x the grid's) timed
+IMAGES_UP_TO = 400_000          # entries of the phi table for bengala's kernel (16x the grid's) timed
 
 
 def floorplan(length, width, wall, pos, dw):
@@ -78,7 +86,7 @@ def spec_for(name, d, reps, runs, rng):
         with open(paths["phi4"], "wb") as f:
             f.write(phi_table(4 * (g.nx - 1) + 1, 4 * (g.ny - 1) + 1, g.hx_um, g.hy_um)
                     .tobytes())
-    um = lambda v: int(round(v * 1e6))             # noqa: E731
+    um = lambda v: round(v * 1e6)                  # noqa: E731
     # obstacle points: spread over the free area, 0.2 m apart (bengala merges within 0.15 m),
     # felt from 0.45 m west of them
     pts = []
@@ -107,10 +115,70 @@ def run_driver(cmd, spec, d, name):
         json.dump(spec, f)
     env = dict(os.environ, PYTHONPATH=ROOT, MICROPYPATH=ROOT + ":.frozen")
     out = subprocess.run(cmd + [os.path.join(ROOT, "scripts", "mp", "adapt_timer.py"), path],
-                         capture_output=True, text=True, env=env, cwd=ROOT)
+                         check=False, capture_output=True, text=True, env=env, cwd=ROOT)
     if out.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} on {name} failed:\n{out.stderr[-3000:]}")
     return json.loads(out.stdout)
+
+
+def ir_count(mp, spec, d, name, op, n, k):
+    """x86-64 instructions of the driver doing op k times (valgrind cachegrind, no cache
+    simulation): deterministic, unlike the wall clock of a shared machine."""
+    path = os.path.join(d, f"{name}.{op}.{n}.{k}.json")
+    with open(path, "w") as f:
+        json.dump(dict(spec, count={"op": op, "n": n, "k": k}), f)
+    env = dict(os.environ, MICROPYPATH=ROOT + ":.frozen")
+    out = subprocess.run(["valgrind", "--tool=cachegrind", "--cache-sim=no",
+                          "--cachegrind-out-file=/dev/null", mp, "-X", "heapsize=" + IR_HEAP,
+                          os.path.join(ROOT, "scripts", "mp", "adapt_timer.py"), path],
+                         check=False, capture_output=True, text=True, env=env, cwd=ROOT)
+    m = re.search(r"I\s+refs:\s+([\d,]+)", out.stderr)
+    if out.returncode != 0 or m is None:
+        raise SystemExit(f"valgrind on {name} {op} failed:\n{out.stderr[-3000:]}")
+    return int(m.group(1).replace(",", ""))
+
+
+# (label, op, charges, repetitions); bengala's step does not depend on the grid
+IR_OPS = [("paper add_charge", "paper_add", 0, 4), ("paper add_charge, viper",
+                                                     "paper_add_viper", 0, 4),
+          ("paper step", "paper_step", 0, 200)]
+IR_BENGALA = [("bengala step, no charge", "bengala_step", 0, 100),
+              ("bengala step, 4 charges", "bengala_step", 4, 10)]
+
+
+def instructions(mp, spec, d, name, with_bengala):
+    """Instructions per operation: (ir(k) - ir(0)) / k for each op."""
+    out = {}
+    base = {}
+    for label, op, n, k in IR_OPS + (IR_BENGALA if with_bengala else []):
+        key = (op, n)
+        if key not in base:
+            base[key] = ir_count(mp, spec, d, name, op, n, 0)
+        out[label] = (ir_count(mp, spec, d, name, op, n, k) - base[key]) / k
+    if with_bengala:
+        out["bengala per charge"] = (out["bengala step, 4 charges"]
+                                     - out["bengala step, no charge"]) / 4
+    return out
+
+
+def ir_table(irs):
+    lines = [("Instructions per operation under the MicroPython unix port (x86-64, counted "
+              "by valgrind: the same on any load; a difference of two runs, k operations and "
+              "none):\n"),
+             ("| grid | paper add_charge | viper row loop | paper step | one add = bengala "
+              "charge-steps |"),
+             "|---|---:|---:|---:|---:|"]
+    b = next((v for v in irs.values() if "bengala per charge" in v), None)
+    for g, v in irs.items():
+        ratio = v["paper add_charge"] / b["bengala per charge"] if b else float("nan")
+        lines.append(f"| {g} | {v['paper add_charge']:,.0f} | "
+                     f"{v['paper add_charge, viper']:,.0f} | {v['paper step']:,.0f} "
+                     f"| {ratio:.1f} |")
+    if b:
+        lines.append(f"\nbengala (any grid): a step without charges "
+                     f"{b['bengala step, no charge']:,.0f} instructions, "
+                     f"{b['bengala per charge']:,.0f} more per charge.")
+    return "\n".join(lines)
 
 
 def lab_rate(d):
@@ -216,7 +284,7 @@ def tables(res, rate_note):
         out.append(
             f"| {s['grid']} | {s['nodes']:,} | {s['p_add_us'] / 1000:.2f}{cadd} "
             f"| {s['p_add_native_us'] / 1000:.3f} "
-            f"| {(f'{img / 1000:.0f} ({cimg / 1000:.0f})') if img == img else 'not run'} "
+            f"| {(f'{img / 1000:.0f} ({cimg / 1000:.0f})') if not math.isnan(img) else 'not run'} "
             f"| {s['step0_us']:.0f} + {s['per_charge_us']:.0f} n | {g:.1f} "
             f"| {s['crossover']:.2f} | {s['add_in_charge_steps']:.1f} "
             f"| {s['ram']['lost']} of {COUNTS[-1]} |")
@@ -258,6 +326,50 @@ def tables(res, rate_note):
     return "\n".join(out)
 
 
+def accuracy(seed):
+    """How far the grid's descent is from bengala's and from the analytic log r field, on
+    the lab at each of its spacings, the same four charges (bengala's policy) at the same
+    points: figures for docs/cost.md; tests/firmware/test_adaptation_cost.py asserts them."""
+    from tests.firmware.adapt_reference import angle_deg, compare, make_case, one_room
+    rng = random.Random(seed)
+    spots = [(rng.uniform(1.0, 8.5), rng.uniform(1.0, 4.5)) for _ in range(4)]   # config [m]
+    pts = [(rng.uniform(0.12, 9.38), rng.uniform(0.12, 5.38)) for _ in range(600)]
+    out = []
+    for name in ("lab-10", "lab-5", "lab-2.5"):
+        length, width, spacing, wall, pos, dw = GRIDS[name]
+        nodes = [(round(x / spacing), round(y / spacing)) for x, y in spots]
+        case = make_case(one_room(length, width, wall, pos, dw), spacing, nodes)
+        rows = compare(case, pts)
+        row = {"grid": name}
+        for dmin in (0.3, 0.5):
+            g = sorted(angle_deg(r["green"], r["field"]) for r in rows
+                       if r["dist"] >= dmin and r["cond"] < 3)
+            lg = sorted(angle_deg(r["log"], r["ref_log"]) for r in rows
+                        if r["dist"] >= dmin and r["cond_log"] < 3)
+            fx = [angle_deg(r["green"], r["green64"]) for r in rows
+                  if r["dist"] >= dmin and r["cond"] < 10]
+            row[dmin] = {"n": len(g), "green_med": med(g), "green_max": g[-1],
+                         "log_n": len(lg), "log_med": med(lg), "log_max": lg[-1],
+                         "fixed_max": max(fx)}
+        out.append(row)
+    lines = [("Descent direction of the grid against the analytic evaluation (CPython, "
+              "deterministic), at points where the sum is well conditioned (terms < 3 x the "
+              "result), median / max [deg]; 'fixed point' is the Q24 grid against the same "
+              "grid in float64 (condition < 10):\n"),
+             ("| grid | points >= 0.3 m from charges: bengala's kernel on the grid vs "
+              "Field.descent | paper's log r grid vs analytic log r | >= 0.5 m: bengala's "
+              "kernel | >= 0.5 m: log r | fixed point |"),
+             "|---|---:|---:|---:|---:|---:|"]
+    for r in out:
+        a3, a5 = r[0.3], r[0.5]
+        lines.append(f"| {r['grid']} | {a3['green_med']:.2f} / {a3['green_max']:.2f} "
+                     f"| {a3['log_med']:.2f} / {a3['log_max']:.2f} "
+                     f"| {a5['green_med']:.2f} / {a5['green_max']:.2f} "
+                     f"| {a5['log_med']:.2f} / {a5['log_max']:.2f} "
+                     f"| {max(a3['fixed_max'], a5['fixed_max']):.2f} |")
+    return out, "\n".join(lines)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=5)
@@ -266,6 +378,12 @@ def main() -> int:
     ap.add_argument("--markdown", help="write the tables here")
     ap.add_argument("--bench-json", help="a suite's results: add its 90th-percentile run")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--instructions", action="store_true",
+                    help="also count instructions per operation under valgrind (slow)")
+    ap.add_argument("--only-instructions", action="store_true",
+                    help="the instruction counts alone: no timing, no accuracy")
+    ap.add_argument("--no-accuracy", action="store_true",
+                    help="skip the direction comparison (CPython, ~1 min)")
     a = ap.parse_args()
     if a.reps < 5:
         print("note: fewer than 5 repetitions", file=sys.stderr)
@@ -292,16 +410,30 @@ def main() -> int:
                              "arrivals": arrivals(min(COUNTS[-1], max(1, round(r90 * STEPS))))})
                 note += f", 'suite p90': the 90th percentile rate of {a.bench_json}"
         rng = random.Random(a.seed)
+        irs = {}
         for k, g in enumerate(grids):
             spec = spec_for(g, d, a.reps, runs, rng)
             spec["runs_bengala"] = k == 0
+            if a.instructions or a.only_instructions:
+                print(f"{g}: instructions (valgrind) ...", file=sys.stderr, flush=True)
+                irs[g] = instructions(mp, spec, d, g, k == 0)
+            if a.only_instructions:
+                continue
             for label, cmd in (("micropython", [mp, "-X", "heapsize=" + HEAP]),
                                ("cpython", [sys.executable])):
                 print(f"{g}: {label} ...", file=sys.stderr, flush=True)
                 r = run_driver(cmd, spec, d, g)
                 raw[f"{g}/{label}"] = r
                 results.append(summarise(g, spec, r))
-    md = tables(results, note)
+    md = tables(results, note) if results else ""
+    if irs:
+        md += ("\n\n" if md else "") + ir_table(irs)
+        raw["instructions"] = irs
+    acc = None
+    if not a.no_accuracy and not a.only_instructions:
+        print("accuracy: CPython ...", file=sys.stderr, flush=True)
+        acc, acc_md = accuracy(a.seed)
+        md += "\n\n" + acc_md
     head = (f"bench_adaptation_cost: {a.reps} repetitions, seed {a.seed}, "
             f"{shutil.which('micropython') or mp} and {sys.executable} on this PC")
     print(head)
@@ -311,7 +443,9 @@ def main() -> int:
             f.write(f"<!-- {head} -->\n\n{md}\n")
     if a.json:
         with open(a.json, "w") as f:
-            json.dump({"summary": results, "raw": raw, "runs_note": note}, f, indent=1)
+            json.dump({"summary": results, "raw": raw, "runs_note": note,
+                       "accuracy": [{str(k): v for k, v in r.items()} for r in acc or []]},
+                      f, indent=1)
     return 0
 
 

@@ -15,6 +15,8 @@ frame micrometres) and reads the one JSON object this prints:
   only with ``runs_bengala``: its cost does not depend on the grid, and it is the slow one).
 
 Every time is in microseconds; lists hold one sample per repetition (the caller takes medians).
+With ``count`` in SPEC the driver does one operation k times instead and prints nothing else
+of note: scripts/bench_adaptation_cost.py --instructions runs it under valgrind.
 """
 
 import gc
@@ -61,6 +63,35 @@ def per_pose(fn, poses, reps):
             fn(p[0], p[1])
         out.append(ticks_diff(ticks_us(), t0) / len(poses))
     return out
+
+
+def count(what, field, pg, rt, charges, poses):
+    """Do one operation k times and nothing else, for an instruction count: the caller runs
+    this under valgrind with k and with 0 and divides the difference by k."""
+    op = what["op"]
+    k = what["k"]
+    if op == "bengala_step":
+        field.n = what["n"]
+        for i in range(k):
+            q = poses[i % len(poses)]
+            field.set_scale(q[0], q[1])
+            field.descent(q[0], q[1])
+    elif op == "paper_step":
+        for i in range(k):
+            q = poses[i % len(poses)]
+            pg.grad(q[0], q[1])
+    elif op in ("paper_add", "paper_add_viper"):
+        g = PaperGrid(rt, phi=pg.P, native=op == "paper_add_viper")
+        done = 0
+        for c in charges:
+            if done >= k:
+                break
+            lost = g.lost
+            g.add_charge(c[0], c[1], c[2], c[3])
+            done += g.lost == lost
+    else:
+        raise ValueError("count: unknown op %r" % op)
+    print(json.dumps({"op": op, "k": k}))
 
 
 def main(spec_path):
@@ -114,6 +145,9 @@ def main(spec_path):
     ram["lost"] = 0
     ram["interior"] = (pg.nx - 2) * (pg.ny - 2)
 
+    if spec.get("count"):
+        count(spec["count"], field, pg, rt, charges, poses)
+        return
     b = res["bengala"]
     p = res["paper"]
     b["step_us"] = {}

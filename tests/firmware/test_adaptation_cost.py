@@ -171,8 +171,8 @@ def test_micropython_gives_the_same_grid(cases, tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT), MICROPYPATH=str(ROOT) + ":.frozen")
 
     def run(cmd):
-        p = subprocess.run(cmd + [str(prog), str(tmp_path / "spec.json")], capture_output=True,
-                           text=True, env=env, cwd=ROOT, timeout=120)
+        p = subprocess.run(cmd + [str(prog), str(tmp_path / "spec.json")], check=False,
+                           capture_output=True, text=True, env=env, cwd=ROOT, timeout=120)
         assert p.returncode == 0, p.stderr
         return json.loads(p.stdout)
 
