@@ -34,10 +34,11 @@ import math
 from importlib import resources
 from typing import Annotated, Literal
 
-from fastapi import Depends, FastAPI, Header, HTTPException, Query, Request
+from fastapi import Depends, FastAPI, Header, HTTPException, Path, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, JSONResponse, Response, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field, StrictFloat, StrictInt
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from host.dispatch import Dispatcher, EventHub
 from host.floorplan import Floorplan
@@ -45,6 +46,9 @@ from host.orders import STATES, OrderStore, TransitionError
 from sim.scenario import local_problem
 
 MAX_NOTE = 500                  # characters
+MAX_BODY = 16384                # bytes of a POST body (an order is < 1 KB)
+MAX_ID = 2**63 - 1              # SQLite's largest INTEGER
+OrderId = Annotated[int, Path(ge=1, le=MAX_ID, description="the order's id")]
 SSE_POLL_S = 0.1                # the stream looks for new events this often
 SSE_PING_S = 15.0               # a comment line this often keeps proxies from closing it
 
@@ -123,8 +127,23 @@ class JsonBody:
 
     async def __call__(self, scope, receive, send):
         if scope["type"] == "http" and scope["method"] == "POST":
+            length = dict(scope["headers"]).get(b"content-length", b"0")
+            if not length.isdigit() or int(length) > MAX_BODY:
+                await JSONResponse({"error": f"the body is over {MAX_BODY} bytes"},
+                                   status_code=413)(scope, receive, send)
+                return
             headers = [(k, v) for k, v in scope["headers"] if k != b"content-type"]
             scope = dict(scope, headers=headers + [(b"content-type", b"application/json")])
+            seen = [0]
+
+            async def counted():                # a chunked body has no length to check
+                m = await receive()
+                seen[0] += len(m.get("body", b""))
+                if seen[0] > MAX_BODY:
+                    raise HTTPException(413, f"the body is over {MAX_BODY} bytes")
+                return m
+            await self.app(scope, counted, send)
+            return
         await self.app(scope, receive, send)
 
 
@@ -163,8 +182,8 @@ def create_app(store: OrderStore, fp: Floorplan, tokens: Tokens,
             return ""
         return _auth(authorization)
 
-    @app.exception_handler(HTTPException)
-    async def http_error(request: Request, exc: HTTPException):
+    @app.exception_handler(StarletteHTTPException)        # also 404, 405 of the router
+    async def http_error(request: Request, exc: StarletteHTTPException):
         headers = {"WWW-Authenticate": "Bearer"} if exc.status_code == 401 else None
         return _error(exc.status_code, str(exc.detail), headers)
 
@@ -222,7 +241,7 @@ def create_app(store: OrderStore, fp: Floorplan, tokens: Tokens,
              summary="The queue and the history, oldest first (newest first with desc)")
     def list_orders(_: str = Depends(reader),
                     state: Annotated[list[str] | None, Query()] = None,
-                    after: Annotated[int, Query(ge=0)] = 0,
+                    after: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
                     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
                     desc: bool = False):
         if state:
@@ -235,7 +254,7 @@ def create_app(store: OrderStore, fp: Floorplan, tokens: Tokens,
 
     @app.get("/orders/{order_id}", response_model=OrderDetail,
              responses={**responses, 404: {"model": ErrorOut}})
-    def get_order(order_id: int, _: str = Depends(reader)):
+    def get_order(order_id: OrderId, _: str = Depends(reader)):
         o = store.get(order_id)
         if o is None:
             raise HTTPException(404, f"no order {order_id}")
@@ -244,7 +263,7 @@ def create_app(store: OrderStore, fp: Floorplan, tokens: Tokens,
     @app.post("/orders/{order_id}/cancel", response_model=OrderOut,
               responses={**responses, 404: {"model": ErrorOut}, 409: {"model": ErrorOut}},
               summary="Cancel: queued orders at once, an order the AGV has via CANCEL")
-    def cancel(order_id: int, response: Response, _: str = Depends(writer)):
+    def cancel(order_id: OrderId, response: Response, _: str = Depends(writer)):
         try:
             o = store.cancel(order_id)
         except KeyError:

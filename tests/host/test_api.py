@@ -246,3 +246,43 @@ def test_the_page_is_served(client):
     r = client.get("/")
     assert r.status_code == 200 and "<html" in r.text.lower()
     assert client.get("/app.js").headers["content-type"].startswith("text/javascript")
+
+
+@pytest.mark.parametrize("path, status", [
+    ("/orders/abc", 422), ("/orders/0", 422), ("/orders/-3", 422),
+    ("/orders/99999999999999999999999", 422), ("/orders/9223372036854775807", 404),
+    ("/orders?limit=0", 422), ("/orders?limit=5000", 422), ("/orders?after=-1", 422),
+    ("/orders?after=99999999999999999999", 422), ("/nowhere", 404),
+])
+def test_odd_paths_and_queries_are_4xx_json(client, path, status):
+    r = client.get(path, headers=AUTH)
+    assert r.status_code == status, r.text
+    assert r.json()["error"]
+    c = client.post(path.split("?")[0] + "/cancel", headers=AUTH)
+    assert 400 <= c.status_code < 500 and c.json()["error"]
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.text(min_size=1, max_size=30))
+def test_no_order_id_makes_a_5xx(fp, text):
+    from urllib.parse import quote
+    c, store, _ = make(fp)
+    for r in (c.get("/orders/" + quote(text, safe=""), headers=AUTH),
+              c.post("/orders/" + quote(text, safe="") + "/cancel", headers=AUTH)):
+        assert r.status_code < 500, (text, r.text)
+    store.close()
+
+
+def test_a_huge_body_is_413_and_a_wrong_method_405(client):
+    big = json.dumps({"room": "lab", "x": 1.0, "y": 3.0, "note": "n" * 20000})
+    r = client.post("/orders", content=big, headers=AUTH)
+    assert r.status_code == 413 and "bytes" in r.json()["error"]
+
+    def chunks():                               # no Content-Length: counted as it comes
+        for _ in range(20):
+            yield b" " * 1000
+    r = client.post("/orders", content=chunks(), headers=AUTH)
+    assert r.status_code == 413
+    r = client.put("/orders", json={}, headers=AUTH)
+    assert r.status_code == 405 and r.json()["error"]
+    assert client.get("/orders", headers=AUTH).json() == []
