@@ -184,8 +184,10 @@ def create_app(store: OrderStore, fp: Floorplan, tokens: Tokens,
 
     @app.exception_handler(StarletteHTTPException)        # also 404, 405 of the router
     async def http_error(request: Request, exc: StarletteHTTPException):
-        headers = {"WWW-Authenticate": "Bearer"} if exc.status_code == 401 else None
-        return _error(exc.status_code, str(exc.detail), headers)
+        headers = dict(exc.headers or {})       # 405: Allow, as RFC 9110 wants
+        if exc.status_code == 401:
+            headers["WWW-Authenticate"] = "Bearer"
+        return _error(exc.status_code, str(exc.detail), headers or None)
 
     @app.exception_handler(RequestValidationError)
     async def bad_request(request: Request, exc: RequestValidationError):

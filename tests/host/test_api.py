@@ -285,4 +285,5 @@ def test_a_huge_body_is_413_and_a_wrong_method_405(client):
     assert r.status_code == 413
     r = client.put("/orders", json={}, headers=AUTH)
     assert r.status_code == 405 and r.json()["error"]
+    assert "POST" in r.headers["allow"]          # (Starlette names one route's methods)
     assert client.get("/orders", headers=AUTH).json() == []
