@@ -144,7 +144,7 @@ def shortest_in_room(box, radius: float, obstacles, start, target) -> tuple[floa
     allv, allp, alln = allv[keep], allp[keep], alln[keep]
     # merge coincident vertices (adjacent edges' hulls share their common end's polygon)
     key = np.round(allv / 1e-7).astype(np.int64)
-    uniq, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
     inverse = inverse.ravel()
     nodes = np.vstack([fixed, allv[first]])
     n_fixed = len(fixed)
