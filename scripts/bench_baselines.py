@@ -1,7 +1,7 @@
 """The baselines (sim/baselines.py: apf, bug2, exact) on seeded random one-room scenarios.
 
 Usage: python scripts/bench_baselines.py [--scenarios 100] [--seed 1] [--jobs 2]
-       [--planners apf,bug2,exact] [--json F] [--failures]
+       [--planners apf,bug2,exact] [--json F] [--failures] [--exact-method dst|splu]
 
 Scenario k is sim.generate.random_scenario(seed + k). Prints per baseline: success (reached,
 no collision), collisions, outcomes, the median ratio of the path to the shortest path
@@ -21,17 +21,22 @@ from concurrent.futures import ProcessPoolExecutor
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from sim.baselines import BASELINES, run_baseline, shortest_path  # noqa: E402
+from sim.baselines_exact import Exact  # noqa: E402
 from sim.generate import random_scenario  # noqa: E402
 
 
 def one(args) -> list[dict]:
-    seed, planners = args
+    seed, planners, method = args
     scn = random_scenario(seed).scenario
     best, _ = shortest_path(scn)
     rows = []
     for name in planners:
+        make = None
+        if name == "exact" and method != "dst":
+            def make(room, lim):
+                return Exact(room, lim, method=method)
         t0 = time.perf_counter()
-        r = run_baseline(name, scn)
+        r = run_baseline(name, scn, planner=make)
         d = r.as_dict()
         d.update(seed=seed, shortest_m=best, wall_s=time.perf_counter() - t0,
                  ratio=r.path_length_m / best if math.isfinite(best) and best > 0 else None)
@@ -72,12 +77,14 @@ def main() -> int:
     ap.add_argument("--planners", default=",".join(BASELINES))
     ap.add_argument("--json")
     ap.add_argument("--failures", action="store_true", help="list the failed seeds")
+    ap.add_argument("--exact-method", choices=("dst", "splu"), default="dst",
+                    help="the exact planner's Laplace solver (splu: the SuperLU reference)")
     a = ap.parse_args()
     planners = [p for p in a.planners.split(",") if p]
     for p in planners:
         if p not in BASELINES:
             ap.error(f"--planners: unknown baseline {p!r} (baselines are: {', '.join(BASELINES)})")
-    jobs = [(s, planners) for s in range(a.seed, a.seed + a.scenarios)]
+    jobs = [(s, planners, a.exact_method) for s in range(a.seed, a.seed + a.scenarios)]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(a.jobs) as ex:
         rows = [r for rs in ex.map(one, jobs) for r in rs]
