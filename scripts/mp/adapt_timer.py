@@ -185,12 +185,6 @@ def main(spec_path):
         b["add_us"][str(n)] = adds
     ram["lost"] = pg.lost
     field.n = nmax
-    # the same descent from both: a sanity figure, the test asserts the real bound
-    res["check"] = []
-    for q in poses[:5]:
-        field.descent(q[0], q[1])
-        pg.grad(q[0], q[1])
-        res["check"].append((field.dx, field.dy, field.de, pg.dx, pg.dy, pg.de))
 
     if MP and spec.get("native"):
         pn = PaperGrid(rt, phi=pg.P, native=True)

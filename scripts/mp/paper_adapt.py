@@ -20,8 +20,8 @@ Formats (u0 = -1, as in the paper's simulation, and A_N = 1):
   both offsets, so one quadrant of the "displaced table" covers every charge position:
   nx x ny entries, not (2 nx - 1) x (2 ny - 1). The node of the charge itself (r = 0) holds
   ln(h / 2), h the smaller spacing: a finite stand-in that only the charge's own cells see.
-  Q16, not an int16 Q12: a Q12 log rounds by a * 2**-13 at every node and every image, noise
-  that buries the small gradients far from the door (measured: tens of degrees there).
+  Q16, not an int16 Q12: a Q12 log rounds by a * 2**-13 at every node and every image, of the
+  order of the differences between neighbouring nodes far from the door.
   Products a * ln r stay below 2**30 with a 10-bit strength mantissa (0.1 %).
 * With ``images`` the kernel is bengala's instead of the paper's: the rectangle's Dirichlet
   Green's function by one ring of images (firmware/kernel.py), 36 displaced copies of the same
