@@ -6,8 +6,9 @@ The report folder (``--report DIR``)::
     DIR/report.md               the figures, per planner and per kind, the targets, the failures
     DIR/success_by_kind.png     success rate per obstacle kind, a bar per planner
     DIR/path_ratio.png          path ratio distribution per planner (CDF and box plot)
-    DIR/gallery/NNN-<planner>-<kind>-<seed>.png   a failed run (bengala's first), at most
-                                GALLERY_MAX of them
+    DIR/gallery/NNN-<planner>-<kind>-<seed>.png   a failed run: bengala's (at most
+                                GALLERY_MAX), then each baseline's (GALLERY_PER_BASELINE),
+                                taken in turn from every obstacle kind
     DIR/failures/<kind>-<seed>.toml (+ -floorplan.toml)   every scenario some planner failed,
                                 to replay with ``bengala sim DIR/failures/<kind>-<seed>.toml``
 """
@@ -32,7 +33,8 @@ from host.bench import BENGALA, Bench  # noqa: E402
 from sim.scenario import Circle, PointOrder  # noqa: E402
 from sim.suite import KINDS, write  # noqa: E402
 
-GALLERY_MAX = 60
+GALLERY_MAX = 60             # bengala's failures drawn at most
+GALLERY_PER_BASELINE = 6     # each baseline's failures drawn at most
 _COLOURS = {"bengala": "tab:blue", "apf": "tab:orange", "bug2": "tab:green",
             "exact": "tab:purple"}
 _FIGURE_COLUMNS = ("success", "collisions (runs)", "stalled", "timeout", "other",
@@ -318,6 +320,23 @@ def _md_table(header: list[str], rows: list[list[str]]) -> list[str]:
             + ["| " + " | ".join(r) + " |" for r in rows])
 
 
+def _gallery_picks(b: Bench, failures: list[tuple[int, str]]) -> list[tuple[int, str]]:
+    """The failures to draw: per planner (bengala's first) up to its cap, one kind after
+    another in turn (so that a cap leaves no kind out), each kind's in suite order."""
+    picks = []
+    for p in b.planners:
+        cap = GALLERY_MAX if p == BENGALA else GALLERY_PER_BASELINE
+        queues = [[f for f in failures if f[1] == p and f[0] % len(KINDS) == k]
+                  for k in range(len(KINDS))]
+        mine: list[tuple[int, str]] = []
+        while len(mine) < cap and any(queues):
+            for q in queues:
+                if q and len(mine) < cap:
+                    mine.append(q.pop(0))
+        picks += sorted(mine)
+    return picks
+
+
 def _failure_order(b: Bench) -> list[tuple[int, str]]:
     """Failures, bengala's first, then by planner and scenario."""
     rank = {p: k for k, p in enumerate(b.planners)}
@@ -336,6 +355,8 @@ def write_report(b: Bench, folder: str, command: str, progress=None) -> str:
     (d / "gallery").mkdir(parents=True, exist_ok=True)
     fail_dir = d / "failures"
     fail_dir.mkdir(exist_ok=True)
+    for old in [*(d / "gallery").glob("[0-9][0-9][0-9]-*.png"), *fail_dir.glob("*.toml")]:
+        old.unlink()                     # a previous report's
     s = b.summary
     plot_success_by_kind(b, str(d / "success_by_kind.png"))
     plot_path_ratio(b, str(d / "path_ratio.png"))
@@ -346,7 +367,7 @@ def write_report(b: Bench, folder: str, command: str, progress=None) -> str:
         p = write(b.scenario(index), str(fail_dir))
         replay[index] = f"bengala sim {os.path.join(folder, 'failures', os.path.basename(p))}"
     gallery = {}
-    shown = failures[:GALLERY_MAX]
+    shown = _gallery_picks(b, failures)
     for k, (index, planner) in enumerate(progress(shown) if progress else shown):
         name = f"{k + 1:03d}-{planner}-{b.failures[(index, planner)].row['name']}.png"
         plot_failure(b, index, planner, str(d / "gallery" / name), replay[index])
@@ -420,9 +441,11 @@ def write_report(b: Bench, folder: str, command: str, progress=None) -> str:
               "frames). A baseline replays with `python -c \"from sim.baselines import "
               "run_baseline; from sim.scenario import load_scenario; print(run_baseline("
               "'apf', load_scenario('FILE')))\"`.")
-    if len(failures) > GALLERY_MAX:
-        md.append(f"The gallery shows the first {GALLERY_MAX} (bengala's first); the table "
-                  "lists them all.")
+    if len(shown) < len(failures):
+        md.append(f"The gallery draws {len(shown)} of them: bengala's failures (at most "
+                  f"{GALLERY_MAX}), then at most {GALLERY_PER_BASELINE} of each baseline's, "
+                  "taken from every obstacle kind in turn; the table lists them all, and "
+                  "every one replays.")
     md.append("")
     frows = []
     for index, planner in failures:

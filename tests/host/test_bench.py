@@ -11,6 +11,7 @@ Kept fast: tiny suites, the simulated time limit cut to a few seconds (run_bench
 from __future__ import annotations
 
 import json
+from collections import Counter
 from pathlib import Path
 
 import pytest
@@ -104,10 +105,14 @@ def test_report_has_the_tables_the_figures_and_every_failure(bench, tmp_path):
         assert (out / png).read_bytes().startswith(PNG_MAGIC)
         assert f"]({png})" in md
     gallery = sorted((out / "gallery").iterdir())
-    assert len(gallery) == min(len(bench.failures), 60) > 0
+    per = Counter(p for _i, p in bench.failures)
+    assert len(gallery) == min(per["bengala"], 60) + sum(
+        min(n, 6) for p, n in per.items() if p != "bengala") > 0
     assert all(g.read_bytes().startswith(PNG_MAGIC) for g in gallery)
-    assert gallery[0].name.startswith("001-bengala-") == any(
-        p == "bengala" for _i, p in bench.failures)
+    assert gallery[0].name.startswith("001-bengala-") == (per["bengala"] > 0)
+    # a second report in the same folder leaves none of the first's images behind
+    write_report(bench, str(out), "again")
+    assert sorted((out / "gallery").iterdir()) == gallery
     for index in {i for i, _p in bench.failures}:
         name = bench.rows[index * len(bench.planners)]["name"]
         scn = load_scenario(out / "failures" / f"{name}.toml")
