@@ -20,7 +20,7 @@ U             a U (inner width 0.7-2.0 m, depth 0.6-1.5 m) on the line, its mout
               local-minimum trap of potential fields
 clutter       5-10 small circles, boxes, triangles and short walls around the line
 wall          2-4 boxes, circles and fins (thin walls square to a wall) touching a wall
-              (0.5-3 cm gap) where the line passes near it
+              (0.5-3 cm gap), each within R + 0.3 m of the line (in the way, or close by)
 door          a door order; 1-3 obstacles in front of the door (a blocker, a screen parallel
               to the wall, boxes flanking the opening), the door still passable
 corridor      a corridor; 2-5 boxes, circles and fins along the way, a lane left
@@ -60,6 +60,7 @@ from host.floorplan import parse_floorplan
 from sim.generate import GRID, _distance_field, _floorplan_toml
 from sim.scenario import (Circle, DoorOrder, PointOrder, Polygon, Scenario, SimSettings, Start,
                           _polygon_problem, scenario_to_toml)
+from sim.world import World
 
 KINDS = ("none", "circle", "box", "thin_wall", "L", "U", "clutter", "wall", "door", "corridor")
 
@@ -74,6 +75,7 @@ WALL_GAP_M = 0.10                          # start and goal points: R + this fro
 MARGIN_M = 0.10                            # obstacles are grown by R + this for solvability
 START_GAP_M = 0.15                         # obstacles keep R + this from the start
 GOAL_GAP_M = 0.30                          # ... and from the goal (DOOR_GOAL_GAP_M: kind door)
+WALL_NEAR_LINE_M = 0.30                    # kind "wall": obstacles within R + this of the line
 DOOR_GOAL_GAP_M = 0.15
 TIME_BASE_S = 60.0                         # time limit: TIME_BASE_S + TIME_PER_M_S x
 TIME_PER_M_S = 6.0                         # reference_m, rounded up to the second
@@ -409,6 +411,14 @@ def _nearest_wall(room: _Room, x: float, y: float) -> str:
     return min(gaps, key=gaps.__getitem__)
 
 
+def _near_line(room: _Room, ob) -> bool:
+    """Whether ``ob`` comes within R + WALL_NEAR_LINE_M of the straight line start -> goal
+    (the AGV driving straight would touch it or pass it close)."""
+    w = (World([], [(ob.x, ob.y, ob.r)]) if isinstance(ob, Circle)
+         else World([], [], [ob.points]))
+    return w.segment_clearance(*room.start, *room.goal) <= room.R + WALL_NEAR_LINE_M
+
+
 def _kind_wall(room, rng) -> bool:
     want = int(rng.integers(2, 5))
     D = room.line[4]
@@ -417,7 +427,8 @@ def _kind_wall(room, rng) -> bool:
             x, y = room.on_line(float(rng.uniform(0.1, 0.9)) * D, 0.0)
             wall = (_nearest_wall(room, x, y) if rng.random() < 0.7
                     else str(rng.choice(["W", "E", "S", "N"])))
-            if room.add(_against_wall(rng, room, x, y, wall)):
+            ob = _against_wall(rng, room, x, y, wall)
+            if _near_line(room, ob) and room.add(ob):
                 break
     return len(room.obstacles) >= 2
 

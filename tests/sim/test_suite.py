@@ -1,6 +1,6 @@
 """The benchmark suite's scenarios (sim/suite.py): reproducible to the byte, every kind there
 and what it claims to be (a U opening toward the start on the way to the goal, clutter of 5-10,
-obstacles against walls, a corridor with a lane), rooms and corridors of the sizes promised,
+obstacles against walls and close to the way, a corridor with a lane), rooms and corridors of the sizes promised,
 both kinds of orders, every scenario solvable with the AGV's clearance, and every scenario a
 pair of files that ``load_scenario`` reads back to the same scenario.
 
@@ -123,6 +123,10 @@ def test_every_kind_has_the_obstacles_it_is_about():
                        if isinstance(o, Circle) else o.points)
                 gap = min(min(p[0], room.length - p[0], p[1], room.width - p[1]) for p in pts)
                 assert 0.0 < gap <= 0.031, s.name
+                one = (World([], [(o.x, o.y, o.r)]) if isinstance(o, Circle)
+                       else World([], [], [o.points]))     # ... close to the straight way
+                start = s.scenario.start.building(s.scenario.floorplan)
+                assert one.segment_clearance(*start, *_goal(s)) <= 0.25 + 0.3 + 1e-9, s.name
         if s.kind == "door":             # an obstacle within 1.7 m of the door's centre
             d = s.scenario.floorplan.doors[0]
             near = World([], [(o.x, o.y, o.r) for o in obs if isinstance(o, Circle)],
