@@ -18,6 +18,9 @@ class Config:
         self.sensors = 7                # IR sensors, evenly over the fan
         self.fan_bam = 16384            # total fan width [1/65536 turn] (90 deg)
         self.reach_mm = 400             # readings up to this range are obstacle points [mm]
+        self.range_min_mm = 100         # the sensors' shortest range: a reading there means
+        #                                 "this close or closer" [mm]
+        self.range_max_mm = 800         # no echo: nothing nearer than this [mm]
         self.slow_mm = 600              # full speed only when every reading is beyond [mm]
         self.wall_tol_mm = 60           # obstacle points this close to a known wall are the wall
         self.kappa_q8 = 384             # charge strength factor kappa, Q8 (1.5)
@@ -27,6 +30,8 @@ class Config:
         self.arrive_mm = 20             # door reached within this distance of its segment [mm]
         self.goal_mm = 20               # a goal point reached within this distance [mm]
         self.approach_per_s = 2         # near a goal point: speed <= this * distance [1/s]
+        self.turn_near_mm = 600         # a goal point nearer than this and more than 45 deg
+        #                                 off the heading is turned to in K-turn legs [mm]
         self.cross_mm = 40              # a doorway is crossed this far into the next room [mm]
         self.cross_corr_bam = 2731      # heading correction toward a doorway's middle,
         #                                 at most [1/65536 turn] (15 deg)
@@ -47,6 +52,41 @@ class Config:
         self.stall_reflexes = 3
         self.stall_mm = 150             # [mm]
         self.gap_mm = 560               # openings narrower than this (2 R + 6 cm) are closed
+        # obstacle memory (firmware/memory.py): every echo within memory_reach_mm, off the
+        # known walls, kept for the order unless a point within memory_spacing_mm is kept
+        self.memory_points = 256
+        self.memory_spacing_mm = 50     # [mm]
+        self.memory_reach_mm = 700      # [mm] from the rim
+        self.unknown_ring_mm = 150      # at an order's start, what the fan does not see is
+        #                                 held occupied this far from the rim until a ray
+        #                                 finds it free [mm]; 0: off
+        self.unknown_from_bam = 20025   # ... beyond this angle from the heading [BAM] (110 deg:
+        #                                 turning, the rear swings out; the flanks were seen)
+        # the guard (firmware/guard.py): a command whose predicted sweep of the body comes
+        # closer than guard_margin_mm to a remembered point or a wall is replaced
+        self.guard = 1                  # 0: off
+        self.guard_margin_mm = 25       # [mm]
+        self.steer_rate_cdeg_s = 18000  # the steering servo's rate limit [0.01 deg/s]
+        # stagnation (firmware/escape.py, docs/navigation.md "Stagnation"): progress is log2 v
+        # rising by progress_q16; none for watch_mm of travel or watch_s, or a stall, and the
+        # AGV follows the obstacle's boundary at follow_mm until the field's descent is free
+        # at a point of more progress
+        self.escape = 1                 # 0: off
+        self.watch_q16 = 32768          # progress the watchdog asks for [log2 v, Q16]
+        #                                 (1/2: v up 41 %, ~0.9 m toward the door of an 8 m
+        #                                 wide room)
+        self.progress_q16 = 8192        # leaving FOLLOW: log2 v this much above the best
+        #                                 reached [Q16] (1/8: v up 9 %)
+        self.watch_mm = 3000            # [mm] of travel
+        self.watch_s = 20               # [s]
+        self.follow_mm = 200            # clearance kept while following [mm]
+        self.follow_speed_mm_s = 250    # [mm/s]
+        self.follow_look_mm = 300       # sweep horizon while following [mm]
+        self.loop_away_mm = 600         # a loop closes back within loop_close_mm of its start
+        self.loop_close_mm = 300        # after going more than loop_away_mm from it [mm]
+        self.max_follow_mm = 60000      # longest boundary-following episode [mm]
+        self.max_follow_s = 400         # [s]
+        self.max_loops = 3              # closed loops per leg before it is unreachable
         self.period_ms = 20
         # supervision of the other nodes (docs/can-bus.md): their heartbeats, E2E-checked
         self.hb_timeout_periods = 5     # a node is lost after this many SYNCs without a valid

@@ -68,6 +68,8 @@ class Field:
         self.be = [0] * max_charges                 # bm in [2**13, 2**14)
         self.n = 0
         self.full = 0                               # detections dropped for lack of room
+        self.plain = 0                              # 1: descent of the room field alone
+        #                                             (firmware/escape.py, strict)
         self.acc = Acc()
         self.kk = Acc()
         self.r1 = Norm()
@@ -134,7 +136,7 @@ class Field:
         k = self.kk
         wm = self.wm
         we = self.we
-        for j in range(self.n):
+        for j in range(0 if self.plain else self.n):
             bm = self.bm[j]
             green(k, self.cx[j], self.cy[j], px, py, self.L2, self.W2, True)
             s = nshift(absmax(k.x, k.y), 14)

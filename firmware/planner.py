@@ -41,9 +41,12 @@ stands. ``cancel()`` ends the order where the AGV is (STATE_IDLE, reason CANCELL
 
 from firmware.doorway import Doorway
 from firmware.e2e import ERROR as E2E_ERROR, Heartbeat
-from firmware.drive import Control, Odometry
+from firmware.drive import Control, Odometry, bam_to_cdeg, cdeg_to_bam
+from firmware.escape import FOLLOW, Escape, log2_v
 from firmware.field import Field
-from firmware.fixmath import absmax, atan2_bam, isqrt, nshift
+from firmware.guard import Guard
+from firmware.memory import Memory
+from firmware.fixmath import absmax, atan2_bam, cos_q14, isqrt, nshift, sin_q14, wrap
 from firmware.stick import Stick
 from shared import protocol as P
 from shared.doorgraph import route as find_route
@@ -78,6 +81,9 @@ class Planner:
         self.cfg = cfg
         self.field = Field(image, cfg.max_charges, cfg.guard_mm, cfg.kappa_q8, cfg.beta_q4)
         self.stick = Stick(cfg)
+        self.mem = Memory(cfg.memory_points, 160, cfg.memory_spacing_mm, 1200)
+        self.guard = Guard(cfg, self.mem)
+        self.esc = Escape(cfg)
         self.odo = Odometry(cfg)
         self.ctl = Control(cfg)
         self.state = P.STATE_IDLE
@@ -109,6 +115,8 @@ class Planner:
         self.stall_y_um = 0
         self.stall_n = 0                  # back-offs in that series
         self.stuck = 0                    # 1: a stall was detected, sweep in the next step
+        self.rev_goal = 0                 # 1: backing away from a goal point beside or behind
+        self.fresh = 1                    # 1: no order since set_pose (firmware/memory.py)
         self.stalls = 0                   # stalls detected so far
         # room rectangle shrunk by the wall tolerance [um]: obstacle points outside are walls
         self.wx0 = 0
@@ -150,6 +158,7 @@ class Planner:
     def set_pose(self, x_um, y_um, heading_bam, room=-1):
         """Where the AGV is (building frame [um], heading [BAM]); room -1: find it."""
         self.odo.set_pose(x_um, y_um, heading_bam)
+        self.fresh = 1                    # the next order begins with an empty memory
         self.room = room if room >= 0 else self.locate(x_um, y_um)
 
     def _refuse(self, reason):
@@ -169,6 +178,22 @@ class Planner:
         self.reason = CANCELLED
         return True
 
+    def _unknown(self):
+        """A new order. The first after ``set_pose`` (the AGV put down somewhere) forgets
+        the obstacle memory and holds what the fan does not see as occupied
+        (firmware/memory.py, ring); later orders keep what the trips before saw (the way
+        the AGV came is free, the obstacles it passed are still there)."""
+        if not self.fresh:
+            return
+        self.fresh = 0
+        m = self.mem
+        m.clear()
+        c = self.cfg
+        if c.unknown_ring_mm > 0:
+            o = self.odo
+            m.ring(o.x_um // 1000, o.y_um // 1000, o.heading(), c.radius_mm + c.unknown_ring_mm,
+                   c.unknown_from_bam)
+
     def go_door(self, room, door):
         """Leave room (index) through door (index): cross it into the room beyond and stop
         there, or stop at it when it leads outside. :return: True when accepted."""
@@ -179,6 +204,7 @@ class Planner:
         self.room = room
         self.goal_on = 0
         self.blocked = []
+        self._unknown()
         self.legs = [door]
         self.leg = 0
         return self._start_leg(False) == OK
@@ -204,6 +230,7 @@ class Planner:
         self.goal_y_um = (ry + y_mm) * 1000
         self.blocked = []
         self.replans = 0
+        self._unknown()
         e = self._plan()
         if e != OK:
             self.goal_on = 0
@@ -245,6 +272,9 @@ class Planner:
             self.phase = PH_GOAL
         self.stall_n = 0
         self.stuck = 0
+        self.esc.reset()
+        self.field.plain = 0
+        self.guard.set_room(self.field.tab)
         tol = self.cfg.wall_tol_mm
         self.wx0 = (rx + tol) * 1000
         self.wy0 = (ry + tol) * 1000
@@ -272,6 +302,7 @@ class Planner:
             self.hb_ir.tick()
         elif can_id == P.DRIVE_STATUS_ID and len(data) == P.FRAME_LEN:
             self.odo.update(P.get_u16(data, P.DS_ENCODER), P.get_s16(data, P.DS_STEER))
+            self.guard.steer_now = cdeg_to_bam(P.get_s16(data, P.DS_STEER))
             self.drive_fresh = 1
         elif can_id == P.IR_RANGES_ID and len(data) == P.FRAME_LEN:
             self.stick.on_frame(data)
@@ -412,6 +443,38 @@ class Planner:
                 added += self.field.add_charge(st.gx_um[i], st.gy_um[i], x_um, y_um, 1)
         return added
 
+    def _remember(self, x, y, th):
+        """Every echo within memory_reach_mm, not a known wall, into the obstacle memory."""
+        st = self.stick
+        mem = self.mem
+        c = self.cfg
+        reach = c.memory_reach_mm
+        near = c.range_min_mm
+        R = c.radius_mm
+        xm = x // 1000
+        ym = y // 1000
+        if mem.nv:
+            for i in range(st.n):
+                a = th + st.alpha[i]
+                ux = cos_q14(a)
+                uy = sin_q14(a)
+                r = st.range_mm[i]
+                free = c.range_max_mm if r < 0 else r - c.memory_spacing_mm
+                if free > 0:
+                    mem.unveil(xm + ((R * ux) >> 14), ym + ((R * uy) >> 14), ux, uy, free)
+        mem.gather(xm, ym)
+        for i in range(st.n):
+            r = st.range_mm[i]
+            if r >= 0 and r <= reach and self._off_walls(st.gx_um[i], st.gy_um[i]):
+                px = st.gx_um[i] // 1000
+                py = st.gy_um[i] // 1000
+                if r <= near:
+                    # the shortest range the sensor measures: the point may be anywhere
+                    # from the rim to there; remember it on the rim
+                    px = xm + (px - xm) * R // (R + r)
+                    py = ym + (py - ym) * R // (R + r)
+                mem.add(px, py)
+
     def _navigate(self, x, y, th):
         """Sense, follow the field, steer: the step's work while not held.
 
@@ -419,7 +482,9 @@ class Planner:
         """
         st = self.stick
         st.sense(x, y, th)
+        self._remember(x, y, th)
         gd = -1                                 # distance from the goal point [mm], once
+        esc = self.esc
         if self.state == P.STATE_DRIVING and self.phase != PH_GOAL:
             dw = self.door
             for i in range(st.n):
@@ -427,6 +492,7 @@ class Planner:
                     dw.observe(st.gx_um[i], st.gy_um[i])
             if dw.blocked():
                 self._door_blocked()
+        stalled = 0
         if self.state == P.STATE_DRIVING and self.phase == PH_CROSS:
             if self.door.through(x, y):
                 self.room = self.door.to_room
@@ -437,14 +503,17 @@ class Planner:
                     self._start_leg(False)
         elif self.state == P.STATE_DRIVING:
             self.field.set_scale(x, y)
-            if st.narrow:
-                # too narrow to pass: close the gap in the field, a charge in its middle
-                self.charges_added += self.field.add_charge(st.mx_um, st.my_um, x, y)
-            if st.hit and self._off_walls(st.px_um, st.py_um):
-                self.charges_added += self.field.add_charge(st.px_um, st.py_um, x, y)
+            if not esc.strict:
+                if st.narrow:
+                    # too narrow to pass: close the gap in the field, a charge in its middle
+                    self.charges_added += self.field.add_charge(st.mx_um, st.my_um, x, y)
+                if st.hit and self._off_walls(st.px_um, st.py_um):
+                    self.charges_added += self.field.add_charge(st.px_um, st.py_um, x, y)
             if self.stuck:
                 self.stuck = 0
-                self.charges_added += self._sweep(x, y)
+                stalled = 1
+                if not esc.strict:
+                    self.charges_added += self._sweep(x, y)
             if self.phase == PH_GOAL:
                 gd = self._goal_mm(x, y)
                 if gd <= self.cfg.goal_mm:
@@ -456,30 +525,105 @@ class Planner:
                     self.phase = PH_CROSS
         if self.state == P.STATE_DRIVING:
             cap = 0
+            follow = 0
+            g = self.guard
+            g.walls = 1
             if self.phase == PH_CROSS:
                 self.want_bam = self.door.heading(x, y)
+                g.walls = 0
             else:
                 f = self.field
                 f.descent(x, y)
                 s = nshift(absmax(f.dx, f.dy), 15)
+                ddx = f.dx >> s
+                ddy = f.dy >> s
                 if self.cfg.fend:
-                    self.want_bam = self._fend(x, y, f.dx >> s, f.dy >> s)
+                    self.want_bam = self._fend(x, y, ddx, ddy)
                 else:
-                    self.want_bam = atan2_bam(f.dy >> s, f.dx >> s)
+                    self.want_bam = atan2_bam(ddy, ddx)
                 if self.phase == PH_GOAL:
                     if gd < 0:                  # the goal's room entered in this step
                         gd = self._goal_mm(x, y)
                     cap = gd * self.cfg.approach_per_s
+                if self.cfg.escape:
+                    t = f.tab
+                    t.value(x, y)
+                    follow = esc.update(x // 1000, y // 1000, log2_v(t.vm, t.ve), stalled,
+                                        self.mem, g, th, self.want_bam, ddx, ddy) == FOLLOW
+                    f.plain = esc.strict
+                    if esc.give_up:
+                        self._give_up()
+            if self.state != P.STATE_DRIVING:
+                self.ctl.stop()
+                return P.MODE_STOP
+            if follow:
+                self.backing = 0
+                g.follow(th, esc.heading(self.mem, g, th, self.want_bam), esc.side,
+                         self.cfg.follow_speed_mm_s, self.cfg.follow_look_mm,
+                         self.cfg.steer_gain_q8)
+                self.ctl.speed_mm_s = g.speed
+                self.ctl.steer_cdeg = bam_to_cdeg(g.steer)
+                return P.MODE_DRIVE
             self._reflex(st.front_mm, x, y)
-            if self.backing:
+            if self._reverse_to_goal(gd, th):
+                pass
+            elif self.backing:
                 self.ctl.back(self.cfg.back_speed_mm_s)
+                if self.cfg.guard:
+                    g.clearance_now()
+                    g.back(th)
+                    self.ctl.speed_mm_s = g.speed
             else:
                 self.ctl.steer_to(self.want_bam, th, st.nearest_mm, cap)
+                if self.cfg.guard and not g.filter(th, self.want_bam, self.ctl.speed_mm_s,
+                                                   cdeg_to_bam(self.ctl.steer_cdeg)):
+                    self.ctl.speed_mm_s = g.speed
+                    self.ctl.steer_cdeg = bam_to_cdeg(g.steer)
             mode = P.MODE_DRIVE
         else:
             self.ctl.stop()
             mode = P.MODE_STOP
         return mode
+
+    def _reverse_to_goal(self, gd, th):
+        """A goal point near and off to the side or behind (more than 90 deg off the
+        heading, until less than 45 deg): it lies where forward steering orbits it (the
+        centre turns on a 21 cm circle round a point beside the rear axle), so back straight
+        away until it is ahead, then steer to it. The guard checks the backward sweep.
+
+        :return: True when this step backs away
+        """
+        c = self.cfg
+        if self.phase != PH_GOAL or gd >= c.turn_near_mm:
+            self.rev_goal = 0
+            return False
+        e = wrap(self.want_bam - th)
+        if e < 0:
+            e = -e
+        if e > 16384:                                   # 90 deg
+            self.rev_goal = 1
+        elif e < 8192:                                  # 45 deg
+            self.rev_goal = 0
+        if not self.rev_goal:
+            return False
+        self.backing = 0
+        v = c.back_speed_mm_s
+        g = self.guard
+        if c.guard and not g.filter(th, self.want_bam, -v, 0):
+            self.ctl.speed_mm_s = g.speed
+            self.ctl.steer_cdeg = bam_to_cdeg(g.steer)
+        else:
+            self.ctl.speed_mm_s = -v
+            self.ctl.steer_cdeg = 0
+        return True
+
+    def _give_up(self):
+        """The escape found no way on in this room: another door, or unreachable."""
+        if self.phase == PH_ROOM:
+            self._door_blocked()
+        else:
+            self.reason = ERR_UNREACHABLE
+            self.state = P.STATE_UNREACHABLE
 
     def step(self):
         """One control period. Fills the outbox (tx_n frames)."""

@@ -6,6 +6,7 @@ import math
 import pytest
 
 from firmware.config import Config
+from firmware.escape import FOLLOW, WHY_STALL
 from firmware.planner import (ERR_PLACE, ERR_POSE, ERR_ROOM, ERR_UNREACHABLE, OK, PH_GOAL,
                               PH_ROOM, Planner)
 from firmware.stick import Stick
@@ -108,9 +109,13 @@ def test_repeated_back_offs_on_the_spot_are_a_stall_and_the_stick_sweeps():
     t = p.field.tab
     for j in range(1, p.field.n):                        # right of the line of travel
         assert t.oy_um + p.field.cy[j] * 125 < 3_000_000 - 150_000
+    # the stall also starts boundary following (firmware/escape.py): the AGV goes round the
+    # face instead of at it
+    assert p.esc.mode == FOLLOW and p.esc.why == WHY_STALL
     _frames(p, 0, face)
     p.step()
-    assert p.backing                                     # still backing: the fan reads 10 cm
+    speed, steer, _, _ = _motor(p)
+    assert speed <= 0 or abs(steer) >= 2000             # not straight on into the face
 
 
 def test_a_reading_of_a_known_wall_adds_no_charge():

@@ -1,0 +1,338 @@
+"""The guard: a drive command's predicted sweep of the body against what the AGV knows.
+
+A command (front-wheel speed, steering) is driven forward in thought from the pose, with the
+tricycle model of firmware/drive.py and the steering servo's rate limit, in samples of
+``_DS_MM`` of front-wheel travel over a horizon that grows with the speed. At each sample the
+clearance of the body (its rim) is taken against the close list of the obstacle memory
+(firmware/memory.py: every point the stick touched, not only the charges: the flanks pass
+corners the fan saw a moment before) and against the walls of the configuration rectangle
+(the open door segment excepted). A command is *safe* when its clearance stays at least
+``guard_margin_mm``, or, if the AGV is already closer than that, does not fall below the
+clearance it has now.
+
+``filter`` keeps the control law's command when it is safe; otherwise it takes the safe
+steering nearest to it at creeping speed, else a straight back-off, else a stop.
+``follow`` picks the command that keeps an obstacle on one side at ``follow_mm`` (boundary
+following, firmware/escape.py): the first steering, from the obstacle's side outward, whose
+sweep keeps that clearance.
+
+Units: positions [um] relative to the centre in the sweep, [mm] for clearances; heading and
+steering [BAM16]. Nothing allocates; every intermediate stays below 2**30.
+"""
+
+from firmware.drive import cdeg_to_bam
+from firmware.fixmath import cos_q14, isqrt, sin_q14, wrap
+
+try:
+    from micropython import const
+except ImportError:
+    def const(x):
+        return x
+
+_DS_MM = const(25)             # sample step of front-wheel travel [mm]
+_FAR = const(1000)             # clearances are computed up to this [mm]
+_BAM_PER_RAD = const(10430)    # 65536 / (2 pi)
+_STEPS = const(8)              # steering candidates per side (max_steer / _STEPS apart)
+_TURN_BAM = const(8192)        # a heading error beyond 45 deg is turned in one sense
+_SETTLE_BAM = const(2731)      # a fallback leg starts once the wheel is within 15 deg
+_COMMIT_MM = const(150)        # a fallback command is kept this far while it stays safe:
+#                                the legs of a K-turn, not a dither [mm]
+
+
+class Guard:
+    def __init__(self, cfg, memory):
+        self.mem = memory
+        self.R = cfg.radius_mm
+        self.wb = cfg.wheelbase_mm
+        self.off = cfg.offset_mm
+        self.margin = cfg.guard_margin_mm
+        self.follow_mm = cfg.follow_mm
+        self.min_speed = cfg.min_speed_mm_s
+        self.back_speed = cfg.back_speed_mm_s
+        self.max_steer = cdeg_to_bam(cfg.max_steer_cdeg)             # [BAM]
+        self.rate = cdeg_to_bam(cfg.steer_rate_cdeg_s)              # [BAM/s]
+        self.walls = 1                 # 0: memory points only (crossing a doorway)
+        # the configuration rectangle, building frame [mm]; the door segment on side
+        # door_side (0 east x1, 1 west x0, 2 north y1, 3 south y0, -1 none) from lo to hi
+        self.x0 = 0
+        self.y0 = 0
+        self.x1 = 0
+        self.y1 = 0
+        self.door_side = -1
+        self.door_lo = 0
+        self.door_hi = 0
+        self.steer_now = 0             # measured steering [BAM] (DRIVE_STATUS)
+        self.now_mm = _FAR             # clearance at the pose [mm] (set by clearance_now)
+        self.clr = 0                   # minimum clearance of the last sweep [mm]
+        self.ex_um = 0                 # where the last sweep ended, relative [um]
+        self.ey_um = 0
+        self.eth = 0                   # and its heading there [BAM]
+        self.speed = 0                 # the chosen command: front wheel [mm/s], steer [BAM]
+        self.steer = 0
+        self.vetoes = 0                # commands replaced (diagnostics)
+        self.period_ms = cfg.period_ms
+        self.commit_mm = 0             # the fallback command kept for this much more [mm]
+        self.commit_speed = 0          # [mm/s]
+        self.commit_steer = 0          # [BAM]
+        self.sense = 0                 # sense of the turn the fallbacks make: 1 left, -1 right
+        self.pick_v = 0                # _pick's result: speed [mm/s] (0: none), steer [BAM]
+        self.pick_s = 0
+
+    def set_room(self, tab):
+        """The configuration rectangle and door of a field source (RoomTable or GoalField)."""
+        self.x0 = tab.ox_um // 1000
+        self.y0 = tab.oy_um // 1000
+        self.x1 = (tab.ox_um + tab.ux_max) // 1000
+        self.y1 = (tab.oy_um + tab.uy_max) // 1000
+        self.door_side = tab.side
+        if tab.side >= 0:
+            self.door_lo = tab.door_lo // 1000
+            self.door_hi = tab.door_hi // 1000
+
+    # --- clearance ----------------------------------------------------------------------
+    def _wall(self, x, y):
+        """Clearance of the rim from the walls at centre (x, y) [mm, building frame]."""
+        c = _FAR
+        s = self.door_side
+        a = y - self.y0                                    # along the east/west sides
+        b = x - self.x0                                    # along the north/south sides
+        d = self.x1 - x
+        if d < c and not (s == 0 and a >= self.door_lo and a <= self.door_hi):
+            c = d
+        d = x - self.x0
+        if d < c and not (s == 1 and a >= self.door_lo and a <= self.door_hi):
+            c = d
+        d = self.y1 - y
+        if d < c and not (s == 2 and b >= self.door_lo and b <= self.door_hi):
+            c = d
+        d = y - self.y0
+        if d < c and not (s == 3 and b >= self.door_lo and b <= self.door_hi):
+            c = d
+        return c
+
+    def _points(self, sx, sy, lim):
+        """Squared distance [mm^2] from (sx, sy) (relative to the close list's centre, [mm])
+        to the nearest close point within lim (box), or lim**2."""
+        m = self.mem
+        qx = m.qx
+        qy = m.qy
+        best = lim * lim
+        for k in range(m.nq):
+            dx = qx[k] - sx
+            if dx >= lim or dx <= -lim:
+                continue
+            dy = qy[k] - sy
+            if dy >= lim or dy <= -lim:
+                continue
+            d = dx * dx + dy * dy
+            if d < best:
+                best = d
+        return best
+
+    def clearance_at(self, sx, sy):
+        """Clearance [mm] of the rim with the centre at (sx, sy) relative to the memory's
+        centre [mm]: against the close points and, unless walls is 0, the walls."""
+        lim = self.R + _FAR
+        c = isqrt(self._points(sx, sy, lim)) - self.R
+        if self.walls:
+            w = self._wall(self.mem.cx + sx, self.mem.cy + sy)
+            if w < c:
+                c = w
+        return c
+
+    def clearance_now(self):
+        self.now_mm = self.clearance_at(0, 0)
+        return self.now_mm
+
+    # --- the sweep ----------------------------------------------------------------------
+    def sweep(self, th_bam, steer_bam, speed_mm_s, dist_mm):
+        """Drive (speed, steer) in thought for dist_mm of front-wheel travel (backward when
+        speed < 0) from the pose at the memory's centre, heading th -> self.clr, the
+        smallest clearance met after the start [mm]; self.ex_um, ey_um: the end [um]."""
+        v = speed_mm_s if speed_mm_s > 0 else -speed_mm_s
+        if v < self.min_speed:
+            v = self.min_speed
+        ds = _DS_MM * 1000 if speed_mm_s >= 0 else -_DS_MM * 1000      # [um]
+        dmax = (self.rate * _DS_MM) // v                    # steering change per sample
+        d = self.steer_now
+        th = th_bam
+        x = 0                                               # centre, relative [um]
+        y = 0
+        off = self.off
+        wb = self.wb
+        best = _FAR
+        n = (dist_mm + _DS_MM - 1) // _DS_MM
+        for i in range(n):
+            e = steer_bam - d
+            if e > dmax:
+                e = dmax
+            elif e < -dmax:
+                e = -dmax
+            d += e
+            a = (ds * cos_q14(d)) >> 14                     # rear axle travel [um]
+            t = (ds // 1000) * sin_q14(d)                   # [mm Q14]
+            dth = ((t >> 2) * _BAM_PER_RAD) // (4096 * wb)  # [BAM]
+            thm = th + (dth >> 1)
+            th1 = th + dth
+            x += (a * cos_q14(thm)) >> 14
+            y += (a * sin_q14(thm)) >> 14
+            x += (off * (cos_q14(th1) - cos_q14(th)) * 1000) >> 14
+            y += (off * (sin_q14(th1) - sin_q14(th)) * 1000) >> 14
+            th = th1
+            c = self.clearance_at(x // 1000, y // 1000)
+            if c < best:
+                best = c
+        self.clr = best
+        self.ex_um = x
+        self.ey_um = y
+        self.eth = th
+        return best
+
+    def horizon_mm(self, speed_mm_s):
+        """Front-wheel travel to look ahead at a speed: 60 mm, the braking distance at
+        1.5 m/s^2 and 0.1 s of travel [mm]."""
+        v = speed_mm_s if speed_mm_s > 0 else -speed_mm_s
+        return 60 + (v * v) // 3000 + v // 10
+
+    def safe(self, clr):
+        return clr >= self.margin or clr >= self.now_mm
+
+    # --- choices ------------------------------------------------------------------------
+    def filter(self, th_bam, want_bam, speed_mm_s, steer_bam):
+        """Keep the command (speed, steer) if its sweep is safe, else ``fallback`` toward
+        want_bam -> speed, steer.
+
+        :return: 1 when the command was kept
+        """
+        self.clearance_now()
+        if self.commit_mm > 0:
+            self.fallback(th_bam, want_bam)     # a K-turn leg under way: finish it first
+            return 0
+        if speed_mm_s != 0:
+            self.sweep(th_bam, steer_bam, speed_mm_s, self.horizon_mm(speed_mm_s))
+            if self.safe(self.clr):
+                self.speed = speed_mm_s
+                self.steer = steer_bam
+                self.commit_mm = 0
+                self.sense = 0
+                return 1
+        self.vetoes += 1
+        self.fallback(th_bam, want_bam)
+        return 0
+
+    def fallback(self, th_bam, want_bam):
+        """The safe creeping command that leaves the heading nearest to want_bam: forward
+        over the creeping horizon, else backward (a reversing arc turns the other way),
+        else stop -> speed, steer (call after clearance_now)."""
+        if self.commit_mm > 0:
+            # carry on with the last fallback (a leg of a K-turn) while it is safe
+            sp = self.commit_speed
+            if self.safe(self.sweep(th_bam, self.commit_steer, sp, self.horizon_mm(sp))):
+                self.speed = sp
+                self.steer = self.commit_steer
+                self._settle()
+                if self.speed != 0:
+                    self.commit_mm -= (sp if sp > 0 else -sp) * self.period_ms // 1000
+                return
+            self.commit_mm = 0
+        # a large turn is made in one sense, forward legs steering that way and reversing
+        # legs the other (both turn the body the same way): choosing each leg by the
+        # heading error alone undoes one leg with the next when want is nearly behind
+        e = wrap(want_bam - th_bam)
+        if e > _TURN_BAM or e < -_TURN_BAM:
+            if self.sense == 0:
+                self.sense = 1 if e > 0 else -1
+        else:
+            self.sense = 0
+        if not self._pick(th_bam, want_bam, self.sense) and self.sense != 0:
+            self.sense = -self.sense        # no leg turns that way: the other
+            self._pick(th_bam, want_bam, self.sense)
+        if self.pick_v != 0:
+            bv = self.pick_v
+            bs = self.pick_s
+            self.speed = bv
+            self.steer = bs
+            self.commit_speed = bv
+            self.commit_steer = bs
+            self.commit_mm = _COMMIT_MM
+            self._settle()
+            return
+        self.speed = 0
+        self.steer = 0
+
+    def _pick(self, th_bam, want_bam, sense):
+        """The safe creeping leg (forward and backward arcs) that turns most in the sense,
+        or (sense 0) leaves the heading nearest to want_bam -> pick_v [mm/s] (0: none),
+        pick_s."""
+        step = self.max_steer // _STEPS
+        best = -1
+        self.pick_v = 0
+        self.pick_s = 0
+        for sp in (self.min_speed, -self.back_speed):
+            h = self.horizon_mm(sp)
+            k = -_STEPS
+            while k <= _STEPS:
+                st = k * step
+                turn = k * sense if sp > 0 else -k * sense
+                if turn >= 0 and self.safe(self.sweep(th_bam, st, sp, h)):
+                    if sense == 0:
+                        e = wrap(want_bam - self.eth)       # the error left
+                        if e < 0:
+                            e = -e
+                    else:                                   # the turn made, negated
+                        e = 32768 - wrap(self.eth - th_bam) * sense
+                    if best < 0 or e < best:
+                        best = e
+                        self.pick_s = st
+                        self.pick_v = sp
+                k += 1 if sp > 0 else _STEPS // 2
+        return best >= 0
+
+    def _settle(self):
+        """A leg that steers far from where the wheel stands waits, stopped, for the servo:
+        moving meanwhile would turn the body the other way and undo the last leg."""
+        e = self.steer - self.steer_now
+        if e > _SETTLE_BAM or e < -_SETTLE_BAM:
+            self.speed = 0
+
+    def back(self, th_bam):
+        """Straight back at back_speed if that is safe, else stop (call after
+        clearance_now)."""
+        if self.safe(self.sweep(th_bam, 0, -self.back_speed, 60)):
+            self.speed = -self.back_speed
+        else:
+            self.speed = 0
+        self.steer = 0
+
+    def follow(self, th_bam, want_bam, side, speed_mm_s, dist_mm, gain_q8):
+        """Boundary following, the obstacle on the left (side 1) or right (-1): the control
+        law's steering toward want_bam (escape.py's tangent heading) if its sweep keeps half
+        of follow_mm, else the first such steering from it away from the obstacle, else
+        ``fallback`` -> speed, steer.
+
+        :return: 1 when a steering kept half of follow_mm
+        """
+        self.clearance_now()
+        if self.commit_mm > 0:
+            self.fallback(th_bam, want_bam)     # a K-turn leg under way: finish it first
+            return 0
+        e = wrap(want_bam - th_bam)
+        s0 = (e * gain_q8) >> 8
+        ms = self.max_steer
+        s0 = ms if s0 > ms else (-ms if s0 < -ms else s0)
+        step = ms // _STEPS
+        need = self.follow_mm >> 1
+        s = s0
+        for k in range(2 * _STEPS + 1):
+            if k > 0:
+                s = s0 - side * k * step
+                if s > ms or s < -ms:
+                    break
+            if self.sweep(th_bam, s, speed_mm_s, dist_mm) >= need:
+                self.speed = speed_mm_s
+                self.steer = s
+                self.commit_mm = 0
+                self.sense = 0
+                return 1
+        self.fallback(th_bam, want_bam)
+        return 0
