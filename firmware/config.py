@@ -97,3 +97,18 @@ class Config:
         # host has been quiet this long; the host sends HELLO every second while it supervises
         self.link_hold_ms = 3000        # [ms], 0: never hold
         self.steer_gain_q8 = 256        # steering angle per heading error, Q8 (1.0)
+        # obstacle memory across trips (firmware/recall.py, docs/memory.md): points per room
+        # the host can ship (MEMORY) and points learned per room per trip; a remembered point
+        # is confirmed by an echo within recall_confirm_mm (gap_mm / 2 + that for the middle
+        # of a narrow gap) and refuted by recall_refutes steps in which a ray passing within
+        # recall_lateral_mm of it reads at least recall_beyond_mm beyond it (no echo: nothing
+        # within range_max_mm from the rim)
+        self.recall_points = 16
+        self.recall_learned = 16
+        self.recall_confirm_mm = 150    # [mm]
+        self.recall_lateral_mm = 40     # [mm]
+        self.recall_beyond_mm = 100     # [mm]
+        self.recall_refutes = 5         # steps
+        # a remembered point becomes a charge once within recall_reach_mm of the centre, by
+        # the planner's own rule (covered points wait); 0: every one at the field's take-up
+        self.recall_reach_mm = 1000     # [mm]

@@ -133,9 +133,13 @@ class Station:
                 return self._order(m)
             if t == L.CANCEL:
                 return self._cancel(m)
+            if t == L.MEMORY:
+                return self._memory(m)
+            if t == L.MEMORY_QUERY:
+                return self._memory_report(m)
         except SlotError as e:
             return _nack(t, m.seq, e.reason, e.text, e.value)
-        if t in (L.ACK, L.NACK, L.TELEMETRY, L.VERSION, L.UPLOAD_STATUS):
+        if t in (L.ACK, L.NACK, L.TELEMETRY, L.VERSION, L.UPLOAD_STATUS, L.MEMORY_REPORT):
             return None                         # never answer an answer
         return _nack(t, m.seq, L.R_UNKNOWN_TYPE, "not a request")
 
@@ -171,15 +175,22 @@ class Station:
             p.set_pose(o.x_um, o.y_um, o.heading())
         self.planner = p
 
-    def _order(self, m):
+    def _room(self, m):
+        """The index of ``m.room`` in the active image: -1 none (no tables), -2 unknown."""
         p = self.planner
         if p is None:
-            return _nack(m.type, m.seq, L.R_NO_TABLES, "no tables: upload an image first")
+            return -1
         names = p.image.room_names
-        room = -1
         for k in range(len(names)):
             if names[k] == m.room:
-                room = k
+                return k
+        return -2
+
+    def _order(self, m):
+        p = self.planner
+        room = self._room(m)
+        if room == -1:
+            return _nack(m.type, m.seq, L.R_NO_TABLES, "no tables: upload an image first")
         if room < 0:
             return _nack(m.type, m.seq, L.R_UNKNOWN_ROOM, "no room %s in the tables" % m.room)
         was = self.busy()
@@ -190,6 +201,7 @@ class Station:
             return _nack(m.type, m.seq, _ORDER_REASONS.get(e, L.R_IMAGE),
                          "order %d: %s" % (m.order_id, _reason(e)), m.order_id)
         self.order_id = m.order_id
+        p.recall.trip = m.order_id
         self.supervised = 1
         return _ack(m.type, m.seq, m.order_id)
 
@@ -199,6 +211,48 @@ class Station:
                          % (m.order_id, self.order_id), self.order_id)
         self.planner.cancel()                       # the next step sends MODE_STOP
         return _ack(m.type, m.seq, m.order_id)
+
+    def _memory(self, m):
+        """MEMORY: replace a room's remembered obstacle points (firmware/recall.py); they
+        become charges when the room's field is next taken up. ACK value = points kept."""
+        room = self._room(m)
+        if room == -1:
+            return _nack(m.type, m.seq, L.R_NO_TABLES, "no tables: upload an image first")
+        if room < 0:
+            return _nack(m.type, m.seq, L.R_UNKNOWN_ROOM, "no room %s in the tables" % m.room)
+        rc = self.planner.recall
+        if len(m.points) > rc.cap:
+            return _nack(m.type, m.seq, L.R_MALFORMED, "MEMORY: %d points, this AGV keeps %d "
+                         "a room" % (len(m.points), rc.cap), rc.cap)
+        rx, ry, rl, rw = self.planner.image.rooms[room]
+        pts = []
+        for k in range(len(m.points)):
+            x, y, kind = m.points[k]
+            if x < 0 or x > rl or y < 0 or y > rw:
+                return _nack(m.type, m.seq, L.R_PLACE, "MEMORY: point %d (%d, %d) mm is not in "
+                             "%s" % (k, x, y, m.room), k)
+            pts.append((rx + x, ry + y, kind))
+        return _ack(m.type, m.seq, rc.set_room(room, pts))
+
+    def _memory_report(self, m):
+        """MEMORY_QUERY: the trip's report of the first visited room at or after the cursor."""
+        p = self.planner
+        if p is None:
+            return L.encode(L.Msg(L.MEMORY_REPORT, m.seq, room=L.NO_ROOM, order_id=0,
+                                  dropped=0, marks=[], learned=[], room_name=""))
+        rc = p.recall
+        r = m.cursor
+        while r < rc.rooms and not rc.visited[r]:
+            r += 1
+        if r >= rc.rooms or r >= L.NO_ROOM:
+            return L.encode(L.Msg(L.MEMORY_REPORT, m.seq, room=L.NO_ROOM, order_id=rc.trip,
+                                  dropped=0, marks=[], learned=[], room_name=""))
+        rx, ry = p.image.rooms[r][0], p.image.rooms[r][1]
+        marks = [(x - rx, y - ry, k) for x, y, k in rc.marks(r)][:L.MAX_MEMORY]
+        learned = [(x - rx, y - ry, k) for x, y, k in rc.learned(r)][:L.MAX_MEMORY]
+        return L.encode(L.Msg(L.MEMORY_REPORT, m.seq, room=r, order_id=rc.trip,
+                              dropped=min(rc.lost[r], 255), marks=marks, learned=learned,
+                              room_name=p.image.room_names[r]))
 
     def quiet(self, ms):
         """The host has been quiet for ``ms`` (no good frame): hold a driving order it gave

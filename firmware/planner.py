@@ -47,6 +47,7 @@ from firmware.field import Field
 from firmware.guard import Guard
 from firmware.memory import Memory
 from firmware.fixmath import absmax, atan2_bam, cos_q14, isqrt, nshift, sin_q14, wrap
+from firmware.recall import Recall
 from firmware.stick import Stick
 from shared import protocol as P
 from shared.doorgraph import route as find_route
@@ -84,6 +85,7 @@ class Planner:
         self.mem = Memory(cfg.memory_points, 160, cfg.memory_spacing_mm, 1200)
         self.guard = Guard(cfg, self.mem)
         self.esc = Escape(cfg)
+        self.recall = Recall(len(image.rooms), cfg)     # obstacle memory across trips
         self.odo = Odometry(cfg)
         self.ctl = Control(cfg)
         self.state = P.STATE_IDLE
@@ -205,6 +207,7 @@ class Planner:
         self.goal_on = 0
         self.blocked = []
         self._unknown()
+        self.recall.new_trip()
         self.legs = [door]
         self.leg = 0
         return self._start_leg(False) == OK
@@ -231,6 +234,7 @@ class Planner:
         self.blocked = []
         self.replans = 0
         self._unknown()
+        self.recall.new_trip()
         e = self._plan()
         if e != OK:
             self.goal_on = 0
@@ -270,6 +274,7 @@ class Planner:
             self.field.select_goal((rx + r) * 1000, (ry + r) * 1000, rl - 2 * r, rw - 2 * r,
                                    self.goal_x_um, self.goal_y_um, keep)
             self.phase = PH_GOAL
+        self.recall.take_up(self, keep)         # remembered obstacles: charges from the start
         self.stall_n = 0
         self.stuck = 0
         self.esc.reset()
@@ -646,6 +651,7 @@ class Planner:
             mode = P.MODE_STOP
         else:
             mode = self._navigate(x, y, th)
+            self.recall.step(self)              # learn the new charges, check the memory
         self.counter = (self.counter + 1) & 0x0F
         P.pack_motor_cmd(self.cmd, self.ctl.speed_mm_s, self.ctl.steer_cdeg, mode, self.counter)
         P.pack_planner_status(self.status, self.state, self.field.n, x // 10000, y // 10000, th)

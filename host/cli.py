@@ -1025,6 +1025,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     from host import serve
     serve.add_parser(sub)
+    from host import memory
+    memory.add_parser(sub)
     _add_bench_parser(sub)
     return top
 

@@ -13,7 +13,11 @@ in a loop:
    before the ORDER goes out, *running* once the AGV acknowledges it; TELEMETRY ends it
    (arrived: done; unreachable, fault, safe stop: failed with the reason; cancelled).
    A cancel asked by a client goes out as CANCEL.
-4. **Supervise**: HELLO every ``hello_every_s`` (1 s) is the keepalive the AGV watches
+4. **Obstacle memory** (host/memory.py, docs/memory.md), with a store: before each ORDER the
+   rooms whose remembered points differ from what the AGV holds go out as MEMORY; after an
+   order ends (done, failed, cancelled) the AGV's trip report is asked for (MEMORY_QUERY, room
+   by room) and merged into the store, before the next ORDER starts a new trip.
+5. **Supervise**: HELLO every ``hello_every_s`` (1 s) is the keepalive the AGV watches
    (``Config.link_hold_ms``: it holds its order, stopped, when the host is quiet for 3 s).
    When the AGV stops answering, the link is down: the active order stays as it is (held on
    the AGV), nothing new is dispatched, and the loop reconnects and reconciles when it can.
@@ -33,6 +37,7 @@ from dataclasses import dataclass, field
 
 from firmware.planner import CANCELLED, PH_HELD, REASONS
 from host.floorplan import Floorplan
+from host.memory import MemoryStore, RoomReport, TripReport
 from host.orders import OrderStore
 from host.upload import NoAnswer, Transport, UploadError, UploadSession, image_crc
 from shared import link as L
@@ -120,12 +125,14 @@ class Dispatcher(threading.Thread):
     :param image: the building's table image (uploaded when the AGV holds another)
     :param open_transport: opens the link (raises OSError when it cannot)
     :param hub: where telemetry and order changes are published
+    :param memory: the building's obstacle memory (None: none is shipped or asked for)
     """
 
     def __init__(self, store: OrderStore, floorplan: Floorplan, image: bytes,
                  open_transport: Callable[[], Transport], hub: EventHub,
                  hello_every_s: float = 1.0, reply_timeout_s: float = 1.0,
-                 retries: int = 2, reconnect_s: float = 1.0) -> None:
+                 retries: int = 2, reconnect_s: float = 1.0,
+                 memory: MemoryStore | None = None) -> None:
         super().__init__(name="dispatcher", daemon=True)
         self.store = store
         self.fp = floorplan
@@ -143,6 +150,10 @@ class Dispatcher(threading.Thread):
         self._tel_count = 0
         self._cancel_sent: set[int] = set()
         self.wake = threading.Event()           # set by the API: a new order or a cancel
+        self.memory = memory
+        self._shipped: dict[str, tuple] = {}    # room -> the points the AGV holds (this link)
+        self._trip = 0                          # the order whose trip report is still due
+        self._memory_off = False                # the AGV does not know MEMORY
 
     # --- lifecycle ------------------------------------------------------------------------
     def stop(self, timeout: float = 5.0) -> None:
@@ -191,6 +202,8 @@ class Dispatcher(threading.Thread):
         self._heard()
         self.state.firmware = info.firmware
         self.state.tables_crc = info.crc if info.slot != 255 else None
+        self._shipped.clear()                   # a new link: the AGV may have restarted
+        self._memory_off = False
         if info.crc != self.crc or info.slot == 255:
             self._upload(s, info)
         self._set_link("up")
@@ -203,6 +216,7 @@ class Dispatcher(threading.Thread):
                 self._heard()
                 last_hello = time.monotonic()
             self._cancels(s)
+            self._collect_memory(s)
             self._dispatch(s)
 
     def _heard(self) -> None:
@@ -259,6 +273,7 @@ class Dispatcher(threading.Thread):
         if a.state not in ("dispatched", "running"):
             return                              # _on_message settled it
         if tel["order_id"] == a.id:
+            self._trip = a.id                   # its trip report is due once it ends
             return                              # the AGV has it: it is running (or settled)
         if a.state == "dispatched":
             self._change(a.id, "queued", "the AGV never got it: sent again")
@@ -294,6 +309,7 @@ class Dispatcher(threading.Thread):
         o = self.store.next_queued()
         if o is None:
             return
+        self._ship_memory(s)                    # before the order: its trip starts with it
         self.store.mark_dispatched(o.id)        # write-ahead: before the ORDER goes out
         self.hub.publish("order", self.store.get(o.id).as_dict())
         try:
@@ -305,7 +321,74 @@ class Dispatcher(threading.Thread):
             self._change(o.id, "failed", str(e))
             return
         self._heard()
+        self._trip = o.id
         self._change(o.id, "running")
+
+    # --- obstacle memory (host/memory.py) -------------------------------------------------
+    def _ship_memory(self, s: UploadSession) -> None:
+        """MEMORY for every room whose remembered points the AGV does not hold yet."""
+        if self.memory is None or self._memory_off:
+            return
+        want = self.memory.shipment()
+        for room in sorted(set(want) | set(self._shipped)):
+            pts = want.get(room, ())
+            if self._shipped.get(room, ()) == pts or room not in self.origin:
+                continue
+            try:
+                s.request(L.MEMORY, points=[list(p) for p in pts], room=room)
+            except NoAnswer:
+                raise
+            except UploadError as e:
+                if e.reason == L.R_UNKNOWN_TYPE:        # firmware without obstacle memory
+                    self._memory_off = True
+                    log.warning("the AGV does not take MEMORY: no obstacle memory")
+                    return
+                log.warning("MEMORY for %s refused: %s", room, e)
+                continue
+            self._heard()
+            self._shipped[room] = pts
+
+    def _collect_memory(self, s: UploadSession) -> None:
+        """Once the order of the trip has ended: the AGV's report, room by room, merged."""
+        oid = self._trip
+        if not oid or self.memory is None or self._memory_off:
+            return
+        o = self.store.get(oid)
+        if o is not None and o.state not in ("done", "failed", "cancelled"):
+            return
+        self._trip = 0
+        report = TripReport(oid)
+        cursor = 0
+        while cursor < L.NO_ROOM:
+            try:
+                m = s.request(L.MEMORY_QUERY, cursor=cursor)
+            except NoAnswer:
+                raise
+            except UploadError as e:
+                if e.reason == L.R_UNKNOWN_TYPE:
+                    self._memory_off = True
+                log.warning("MEMORY_QUERY refused: %s", e)
+                return
+            self._heard()
+            if m.type != L.MEMORY_REPORT:
+                return
+            if m.order_id != oid:
+                log.warning("the AGV's trip report is of order %d, not %d: not merged",
+                            m.order_id, oid)
+                return
+            if m.room == L.NO_ROOM:
+                break
+            report.rooms[m.room_name] = RoomReport(list(m.marks), list(m.learned), m.dropped)
+            cursor = m.room + 1
+        summary = self.memory.merge(report)
+        self.memory.save()
+        marks = [m[2] for r in report.rooms.values() for m in r.marks]
+        self.hub.publish("memory", {
+            "order_id": oid, "rooms": sorted(report.rooms),
+            "learned": sum(len(r.learned) for r in report.rooms.values()),
+            "marks": {"confirmed": marks.count(L.CONFIRMED), "refuted": marks.count(L.REFUTED),
+                      "untouched": marks.count(L.UNTOUCHED)},
+            "store": vars(summary)})
 
     # --- messages from the AGV ------------------------------------------------------------
     def _change(self, order_id: int, state: str, reason: str = "",

@@ -11,7 +11,9 @@
 * ``--sim`` starts ``python -m sim.agv FILE`` (a floorplan, or a scenario with unknown
   obstacles) in a child process on a pty and serves it as it would a serial port: the
   server's side is exactly the one of ``--serial``.
-* The queue lives in ``DIR/orders.sqlite3`` (DIR: ``--state``, default ``bengala-server``).
+* The queue lives in ``DIR/orders.sqlite3`` (DIR: ``--state``, default ``bengala-server``),
+  the obstacle memory the AGV's trips build up in ``DIR/memory.json`` (host/memory.py,
+  docs/memory.md; ``--no-memory``: none shipped, none kept).
 * **Tokens**: ``--tokens FILE`` (one a line: ``NAME TOKEN`` or just ``TOKEN``; ``#``
   comments), else the environment variable ``BENGALA_TOKENS`` (``NAME:TOKEN,...`` or
   ``TOKEN,...``). With neither, the server makes one random token, writes it to
@@ -186,7 +188,14 @@ def run(args, say=print) -> int:
     else:
         port_path, baud = args.serial, args.baud
     hub = EventHub()
-    disp = Dispatcher(store, fp, image, lambda: SerialTransport.open(port_path, baud), hub)
+    memory = None
+    if not args.no_memory:
+        from host.memory import FILE_NAME, MemoryStore
+        memory = MemoryStore.open(state / FILE_NAME, fp.name)
+        n = sum(len(r.points) for r in memory.rooms.values())
+        say(f"obstacle memory {state / FILE_NAME}: {memory.trips} trips merged, {n} points")
+    disp = Dispatcher(store, fp, image, lambda: SerialTransport.open(port_path, baud), hub,
+                      memory=memory)
     app = create_app(store, fp, tokens, disp, hub, open_read=args.open_read)
 
     class Server(uvicorn.Server):
@@ -238,6 +247,9 @@ def add_parser(sub) -> None:
     p.add_argument("--open-read", action="store_true",
                    help="let anyone read (monitoring, the page) without a token; changes "
                         "still need one")
+    p.add_argument("--no-memory", action="store_true",
+                   help="keep no obstacle memory: learned obstacles are not shipped back "
+                        "with later orders (default: DIR/memory.json, docs/memory.md)")
     p.add_argument("--sim-speed", type=float, default=1.0, metavar="K",
                    help="simulated seconds per second (default 1: real time; 0: flat out)")
     p.add_argument("--sim-start", metavar="ROOM:X,Y",

@@ -157,7 +157,7 @@ class UploadSession:
                 m = L.decode(raw)
             except L.LinkError:
                 continue                    # a message this host cannot read: not a reply
-            if m.type in (L.VERSION, L.UPLOAD_STATUS, L.ACK, L.NACK):
+            if m.type in (L.VERSION, L.UPLOAD_STATUS, L.ACK, L.NACK, L.MEMORY_REPORT):
                 return m
             if self.on_message is not None:
                 self.on_message(m)
@@ -165,7 +165,7 @@ class UploadSession:
     def request(self, type_: int, **fields: Any) -> L.Msg:
         """Send a request and wait for its reply, repeating it on a timeout.
 
-        :return: the reply (VERSION, UPLOAD_STATUS or ACK)
+        :return: the reply (VERSION, UPLOAD_STATUS, MEMORY_REPORT or ACK)
         :raises UploadError: on a NACK
         :raises NoAnswer: after ``retries`` repeats without a reply
         """

@@ -31,6 +31,14 @@ type  name            direction  payload (offset: field [type])
                                  turn]; 18 leg; 19 legs; 20 replans; 21 charges [u8]; 22 n
                                  [u8, <= 8]; 23.. n x (x_mm, y_mm) [i32, room-local]: the
                                  latest charges; then the room name (UTF-8, 0..64 bytes)
+0x40  MEMORY          host->AGV  0 n [u8, <= 32]; 1.. n x (x_mm, y_mm [i32, room-local], kind
+                                 [u8]): the room's remembered obstacle points, replacing
+                                 what it held; then the room name (UTF-8, 1..64 bytes)
+0x41  MEMORY_QUERY    host->AGV  0 cursor [u8]: report the first room at or after this index
+0x42  MEMORY_REPORT   AGV->host  0 room index [u8, 255: no more]; 1 order_id [u32]; 5
+                                 dropped [u8]; 6 m [u8, <= 32]; m x (x_mm, y_mm [i32], mark
+                                 [u8]); l [u8, <= 32]; l x (x_mm, y_mm [i32], kind [u8]); then
+                                 the room name (UTF-8, 0..64 bytes)      (docs/memory.md)
 0x7E  ACK             AGV->host  0 of: the type acknowledged [u8]; 1 value [u32]   (5 bytes)
 0x7F  NACK            AGV->host  0 of [u8]; 1 reason [u8]; 2 value [u32]; 6.. text (UTF-8,
                                  0..96 bytes)
@@ -62,13 +70,18 @@ UPLOAD_COMMIT = const(0x14)
 ORDER = const(0x20)
 CANCEL = const(0x21)
 TELEMETRY = const(0x30)
+MEMORY = const(0x40)
+MEMORY_QUERY = const(0x41)
+MEMORY_REPORT = const(0x42)
 ACK = const(0x7E)
 NACK = const(0x7F)
 
 NAMES = {HELLO: "HELLO", VERSION: "VERSION", UPLOAD_BEGIN: "UPLOAD_BEGIN",
          UPLOAD_CHUNK: "UPLOAD_CHUNK", UPLOAD_QUERY: "UPLOAD_QUERY",
          UPLOAD_STATUS: "UPLOAD_STATUS", UPLOAD_COMMIT: "UPLOAD_COMMIT", ORDER: "ORDER",
-         CANCEL: "CANCEL", TELEMETRY: "TELEMETRY", ACK: "ACK", NACK: "NACK"}
+         CANCEL: "CANCEL", TELEMETRY: "TELEMETRY", MEMORY: "MEMORY",
+         MEMORY_QUERY: "MEMORY_QUERY", MEMORY_REPORT: "MEMORY_REPORT", ACK: "ACK",
+         NACK: "NACK"}
 
 # --- sizes [bytes] ---------------------------------------------------------------------------
 HEADER_LEN = const(2)               # type, seq
@@ -80,6 +93,15 @@ CHUNK_HEADER = const(4)             # the offset before a chunk's data
 MAX_NAME = const(64)                # a room name in ORDER and TELEMETRY
 MAX_TEXT = const(96)                # a NACK's text
 MAX_OBSTACLES = const(8)            # charge positions in one TELEMETRY
+MAX_MEMORY = const(32)              # points in one MEMORY, marks or learned points in a REPORT
+
+# --- obstacle memory (docs/memory.md) --------------------------------------------------------
+KIND_TOUCH = const(0)               # a point where the stick touched an obstacle
+KIND_GAP = const(1)                 # the middle of a gap too narrow to pass
+UNTOUCHED = const(0)                # MEMORY_REPORT mark: not seen on this trip
+CONFIRMED = const(1)                # an echo landed near it
+REFUTED = const(2)                  # a ray saw free space through it
+NO_ROOM = const(0xFF)               # MEMORY_REPORT.room: no room at or after the cursor
 
 # --- UPLOAD_STATUS.state ---------------------------------------------------------------------
 UP_IDLE = const(0)                  # nothing staged
@@ -147,6 +169,9 @@ _LAYOUTS = {
     TELEMETRY: ("<IBBBBiiHBBBB", ("order_id", "state", "phase", "reason", "room", "x_mm",
                                   "y_mm", "heading", "leg", "legs", "replans", "charges"),
                 "telemetry"),
+    MEMORY: ("<", (), "memory"),
+    MEMORY_QUERY: ("<B", ("cursor",), None),
+    MEMORY_REPORT: ("<BIB", ("room", "order_id", "dropped"), "report"),
     ACK: ("<BI", ("of", "value"), None),
     NACK: ("<BBI", ("of", "reason", "value"), "text"),
 }
@@ -155,6 +180,8 @@ _RANGES = {"B": (0, 0xFF), "H": (0, 0xFFFF), "I": (0, 0xFFFFFFFF),
            "i": (-0x80000000, 0x7FFFFFFF)}
 _OBSTACLE = "<ii"
 _OBSTACLE_LEN = const(8)
+_POINT = "<iiB"                     # a memory point: x_mm, y_mm, kind or mark
+_POINT_LEN = const(9)
 
 
 def _codes(fmt):
@@ -166,7 +193,9 @@ class Msg:
     """One message: ``type``, ``seq`` and the fields of its type as attributes.
 
     Fields by type (the variable tails: ``data`` bytes; ``room``, ``text``, ``room_name`` str;
-    ``obstacles`` a list of (x_mm, y_mm)) are those of the module table.
+    ``obstacles`` a list of (x_mm, y_mm); MEMORY's ``points`` a list of (x_mm, y_mm, kind)
+    and ``room`` str; MEMORY_REPORT's ``marks`` a list of (x_mm, y_mm, mark), ``learned`` a
+    list of (x_mm, y_mm, kind) and ``room_name`` str) are those of the module table.
     """
 
     def __init__(self, type, seq=0, **fields):
@@ -197,7 +226,50 @@ def _tail_names(tail):
         return ()
     if tail == "telemetry":
         return ("obstacles", "room_name")
+    if tail == "memory":
+        return ("points", "room")
+    if tail == "report":
+        return ("marks", "learned", "room_name")
     return (tail,)
+
+
+def _pack_points(pts, top, what):
+    """``u8 n`` and n (i32 x, i32 y, u8 v) records, v in 0..top. :raises LinkError:"""
+    pts = pts or []
+    if len(pts) > MAX_MEMORY:
+        raise LinkError("%s: more than %d points" % (what, MAX_MEMORY))
+    parts = [struct.pack("<B", len(pts))]
+    for p in pts:
+        if len(p) != 3:
+            raise LinkError("%s: a point is (x_mm, y_mm, %s): %r" % (what, top[1], p))
+        x, y, v = p
+        for c in (x, y):
+            if not isinstance(c, int) or c < -0x80000000 or c > 0x7FFFFFFF:
+                raise LinkError("%s: point out of range: %r" % (what, p))
+        if not isinstance(v, int) or v < 0 or v > top[0]:
+            raise LinkError("%s: %s out of range: %r" % (what, top[1], p))
+        parts.append(struct.pack(_POINT, x, y, v))
+    return b"".join(parts)
+
+
+def _unpack_points(buf, off, end, top, what):
+    """The points at ``buf[off:]`` (as _pack_points): :return: (list, next offset)"""
+    k = buf[off] if off < end else -1
+    if k < 0 or k > MAX_MEMORY or end - off < 1 + k * _POINT_LEN:
+        raise LinkError("%s: bad point count" % what)
+    off += 1
+    pts = []
+    for _ in range(k):
+        x, y, v = struct.unpack_from(_POINT, buf, off)
+        if v > top[0]:
+            raise LinkError("%s: %s %d out of range" % (what, top[1], v))
+        pts.append((x, y, v))
+        off += _POINT_LEN
+    return pts, off
+
+
+_KIND = (KIND_GAP, "kind")
+_MARK = (REFUTED, "mark")
 
 
 def _utf8(text, limit, what, cut):
@@ -256,6 +328,15 @@ def encode(m):
             parts.append(struct.pack(_OBSTACLE, x, y))
         parts.append(_utf8(getattr(m, "room_name", "") or "", MAX_NAME, "room name", False))
         extra = b"".join(parts)
+    elif tail == "memory":
+        name = _utf8(getattr(m, "room", "") or "", MAX_NAME, "room name", False)
+        if not name:
+            raise LinkError("MEMORY without a room name")
+        extra = _pack_points(getattr(m, "points", None), _KIND, "MEMORY") + name
+    elif tail == "report":
+        extra = (_pack_points(getattr(m, "marks", None), _MARK, "MEMORY_REPORT marks")
+                 + _pack_points(getattr(m, "learned", None), _KIND, "MEMORY_REPORT learned")
+                 + _utf8(getattr(m, "room_name", "") or "", MAX_NAME, "room name", False))
     elif tail == "data":
         extra = bytes(getattr(m, "data", b""))
         if not extra:
@@ -324,6 +405,17 @@ def decode(buf, max_payload=MAX_PAYLOAD_ISOTP):
             m.obstacles = obst
             if n - off > MAX_NAME:
                 raise LinkError("TELEMETRY: room name longer than %d bytes" % MAX_NAME)
+            m.room_name = _text(buf[off:], "room name")
+        elif tail == "memory":
+            m.points, off = _unpack_points(buf, off, n, _KIND, "MEMORY")
+            if n - off < 1 or n - off > MAX_NAME:
+                raise LinkError("MEMORY: room name of %d bytes (1 to %d)" % (n - off, MAX_NAME))
+            m.room = _text(buf[off:], "room name")
+        elif tail == "report":
+            m.marks, off = _unpack_points(buf, off, n, _MARK, "MEMORY_REPORT marks")
+            m.learned, off = _unpack_points(buf, off, n, _KIND, "MEMORY_REPORT learned")
+            if n - off > MAX_NAME:
+                raise LinkError("MEMORY_REPORT: room name longer than %d bytes" % MAX_NAME)
             m.room_name = _text(buf[off:], "room name")
     except LinkError as e:
         e.type = t

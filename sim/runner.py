@@ -36,6 +36,7 @@ import numpy as np
 from firmware.hal_cpython import CanHal
 from firmware.planner import OK, REASONS, Planner
 from host.bus import Hub
+from host.memory import TripReport
 from host.tables import build_image
 from shared import protocol as P
 from shared.tableformat import Image
@@ -101,6 +102,10 @@ class RunResult:
     #                                        planner's and drive's safe-stop cause bits
     #                                        (CAUSE_*), speed the drive applied [m/s], actual
     #                                        front-wheel speed [m/s]
+    memory: list = field(default_factory=list)
+    #                                      # per order started: the AGV's obstacle-memory
+    #                                        report (host.memory.TripReport), as the link's
+    #                                        MEMORY_REPORT would carry it (in-process only)
 
     @property
     def reached_all(self) -> bool:
@@ -139,7 +144,7 @@ def _door_distance(fp, door_id: str, room_id: str, x: float, y: float) -> tuple[
 
 def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=None,
                  log_path: str | None = None, faults=None,
-                 firmware: str = "cpython") -> RunResult:
+                 firmware: str = "cpython", memory=None) -> RunResult:
     """Drive the scenario's orders one after another; returns per-order results and traces.
 
     :param image: prebuilt table image for the scenario's floorplan (built here if None)
@@ -159,6 +164,12 @@ def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=
         (the default); "micropython": firmware/main.py under the real MicroPython in a
         process of its own, on a socketcand hub (:class:`FirmwareProcess`): the same run,
         frame for frame, slower; the odometry estimate is then PLANNER_STATUS's, in whole cm
+    :param memory: obstacle points the AGV remembers from earlier trips, as the request server
+        ships them (``host.memory.MemoryStore.shipment()``): {room id: [(x_mm, y_mm, kind),
+        ...]} room-local; given to the planner's recall (firmware/recall.py) before the first
+        order. Whatever it is, the result's ``memory`` holds the AGV's report of each order
+        (with the firmware in process); without it the run is the same as before, frame for
+        frame
     :raises ValueError: an unknown node or kind of fault, an unknown firmware, or faults
         with the firmware in another process (some periods then have no step to wait for)
     :raises FirmwareError: the firmware process died or stopped answering
@@ -175,6 +186,8 @@ def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=
         raise ValueError(f"firmware: {firmware!r} is none of {', '.join(FIRMWARES)}")
     if firmware != "cpython" and inj.faults:
         raise ValueError("faults are injected only with the firmware in process (cpython)")
+    if firmware != "cpython" and memory:
+        raise ValueError("memory is given only to the firmware in process (cpython)")
     remote = None if firmware == "cpython" else FirmwareProcess(firmware, img, cfg,
                                                                   _mission(scn))
     planner = Planner(img, cfg) if remote is None else remote
@@ -200,6 +213,9 @@ def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=
     door_index = {d.id: k for k, d in enumerate(fp.doors)}
     planner.set_pose(round(body.x * 1e6), round(body.y * 1e6),
                      round(body.heading / (2 * math.pi) * 65536), room_index[scn.start.room])
+    if memory:
+        _remember(planner, img, room_index, memory)
+    reports = []
     dt = agv.period_s
     t = 0.0
     steps = 0
@@ -293,6 +309,8 @@ def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=
                     res.outcome = "stalled"
                     break
             res.time_s = t - t_start
+            if remote is None:
+                reports.append(TripReport.from_recall(planner.recall, img))
             res.blocked = [fp.doors[d].id for d in planner.blocked]
             res.replans = planner.replans
             if planner.state == P.STATE_ARRIVED:
@@ -322,7 +340,18 @@ def run_scenario(scn: Scenario, image: bytes | None = None, progress=None, tune=
         if remote is not None:
             remote.close()
     return RunResult(results, np.array(traj), np.array(est), charges, frames,
-                     np.array(safety).reshape(-1, 6))
+                     np.array(safety).reshape(-1, 6), reports)
+
+
+def _remember(planner: Planner, img: Image, room_index: dict[str, int], memory) -> None:
+    """Give the planner's recall the points of ``memory`` ({room: [(x_mm, y_mm, kind)]},
+    room-local) as a MEMORY message would. :raises ValueError: an unknown room"""
+    for room, pts in memory.items():
+        if room not in room_index:
+            raise ValueError(f"memory: no room {room!r} in the floorplan")
+        r = room_index[room]
+        rx, ry = img.rooms[r][0], img.rooms[r][1]
+        planner.recall.set_room(r, [(rx + x, ry + y, k) for x, y, k in pts])
 
 
 def _mission(scn: Scenario) -> list[tuple]:

@@ -9,6 +9,7 @@ line, fields separated by one space, integers in decimal unless said otherwise:
     # any comment
     cfg NAME VALUE             an attribute of firmware.config.Config (every one is listed)
     pose X_UM Y_UM HEADING ROOM  the start pose: [um], [um], [1/65536 turn], room index
+    recall ROOM X_MM Y_MM KIND a remembered obstacle point (firmware/recall.py), building frame
     order ROOM DOOR            go_door(room index, door index), or
     goto ROOM X_MM Y_MM        go_to(room index, x, y [mm] from the room's south-west corner)
     STEP ID DATA               a frame the planner received in control period STEP:
@@ -40,6 +41,7 @@ class Reader:
         self.cfg = Config()
         self.pose = (0, 0, 0, -1)
         self.order = (0, 0)
+        self.recall = []
         self.f = open(path)
         self.p = None               # the first frame line not yet handed out, split
         for line in self.f:
@@ -55,6 +57,8 @@ class Reader:
                 self.order = (int(p[1]), int(p[2]))
             elif key == "goto":
                 self.order = (int(p[1]), int(p[2]), int(p[3]))
+            elif key == "recall":
+                self.recall.append((int(p[1]), int(p[2]), int(p[3]), int(p[4])))
             else:
                 self.p = p
                 break
@@ -87,10 +91,22 @@ def start_order(planner, order):
     return planner.go_to(order[0], order[1], order[2]) == 0
 
 
+def remember(planner, points):
+    """Give the planner's recall the (room, x_mm, y_mm, kind) points, room by room."""
+    rooms = {}
+    for p in points:
+        if p[0] not in rooms:
+            rooms[p[0]] = []
+        rooms[p[0]].append((p[1], p[2], p[3]))
+    for r in rooms:
+        planner.recall.set_room(r, rooms[r])
+
+
 def build(rec, image_bytes):
-    """The planner of a recording, posed and given its order."""
+    """The planner of a recording, posed, with its memory, and given its order."""
     planner = Planner(Image(image_bytes), rec.cfg)
     planner.set_pose(rec.pose[0], rec.pose[1], rec.pose[2], rec.pose[3])
+    remember(planner, rec.recall)
     if not start_order(planner, rec.order):
         raise ValueError("order refused (reason %d)" % planner.reason)
     return planner

@@ -28,7 +28,7 @@ from shared.tableformat import Image
 from sim.nodes import DriveNode, IrNode, firmware_config
 from sim.runner import make_world
 from sim.scenario import DoorOrder, load_scenario
-from tests.firmware.mp_replay import start_order
+from tests.firmware.mp_replay import remember, start_order
 from sim.vehicle import Body
 
 Frame = tuple[int, bytes]
@@ -53,11 +53,14 @@ class Recording:
     phases: list[int] = field(default_factory=list)           # planner.phase (PH_*) after it
     states: list[int] = field(default_factory=list)           # planner.state after it
     replans: list[int] = field(default_factory=list)          # planner.replans after it
+    recall: list[tuple[int, int, int, int]] = field(default_factory=list)
+    #                                     remembered obstacle points: room, x, y [mm], kind
 
     def write(self, path: str | Path) -> None:
         lines = ["# bengala planner recording, see tests/firmware/mp_replay.py"]
         lines += ["cfg %s %d" % kv for kv in sorted(self.config.items())]
         lines.append("pose %d %d %d %d" % self.pose)
+        lines += ["recall %d %d %d %d" % p for p in self.recall]
         if len(self.order) == 2:
             lines.append("order %d %d" % self.order)
         else:
@@ -72,11 +75,12 @@ class Recording:
         return [frame_line(k, i, d) for k, outs in enumerate(self.outputs) for i, d in outs]
 
 
-def record(scenario_path: str | Path, periods: int = 600) -> Recording:
+def record(scenario_path: str | Path, periods: int = 600, recall=()) -> Recording:
     """Run the scenario's first order (a door or a point) for up to ``periods`` control
     periods, or until the planner stops. Besides the frames, the recording notes the
     planner's room, phase, state, charges and re-plans after every period (for the tests to
-    find the hand-overs; they are not written to the file)."""
+    find the hand-overs; they are not written to the file). ``recall``: obstacle points the
+    planner remembers (firmware/recall.py), (room, x_mm, y_mm, kind) in the building frame."""
     scn = load_scenario(scenario_path)
     fp = scn.floorplan
     agv = fp.agv
@@ -102,8 +106,9 @@ def record(scenario_path: str | Path, periods: int = 600) -> Recording:
         order = (room, [d.id for d in fp.doors].index(o.door))
     else:
         order = (rooms.index(o.room), round(o.x * 1000), round(o.y * 1000))
-    rec = Recording(image, config, pose, order)
+    rec = Recording(image, config, pose, order, recall=list(recall))
     planner.set_pose(*pose)
+    remember(planner, rec.recall)
     if not start_order(planner, order):
         raise ValueError("order %r refused (%s)" % (order, planner.reason))
 

@@ -241,6 +241,15 @@ KNOWN = [
            obstacles=[(1500, 900), (-1, 65536)], room_name="lab"),
      "30 c8 2a000000 01 02 00 03 e2040000 ecffffff 0040 02 03 01 02 02 "
      "dc050000 84030000 ffffffff 00000100 6c6162"),
+    (L.Msg(L.MEMORY, 5, points=[(1500, 900, L.KIND_TOUCH), (-20, 3000, L.KIND_GAP)],
+           room="lab"),
+     "40 05 02 dc050000 84030000 00 ecffffff b80b0000 01 6c6162"),
+    (L.Msg(L.MEMORY_QUERY, 6, cursor=3), "41 06 03"),
+    (L.Msg(L.MEMORY_REPORT, 6, room=3, order_id=42, dropped=1,
+           marks=[(1500, 900, L.CONFIRMED), (2000, 100, L.REFUTED)],
+           learned=[(700, 2500, L.KIND_TOUCH)], room_name="lab"),
+     "42 06 03 2a000000 01 02 dc050000 84030000 01 d0070000 64000000 02 "
+     "01 bc020000 c4090000 00 6c6162"),
     (L.Msg(L.ACK, 9, of=L.UPLOAD_CHUNK, value=2048), "7e 09 11 00080000"),
     (L.Msg(L.NACK, 11, of=L.UPLOAD_COMMIT, reason=L.R_CRC, value=0, text="bad"),
      "7f 0b 14 0b 00000000 626164"),
@@ -287,6 +296,16 @@ def _msgs():
             heading=h, leg=e, legs=f, replans=g, charges=k, obstacles=ob, room_name=nm),
             seq, U32, U8, U8, U8, U8, I32, I32, U16, U8, U8, U8, U8,
             st.lists(st.tuples(I32, I32), max_size=L.MAX_OBSTACLES), st.just("") | NAME),
+        st.builds(lambda s, p, r: L.Msg(L.MEMORY, s, points=p, room=r), seq,
+                  st.lists(st.tuples(I32, I32, st.integers(0, 1)), max_size=L.MAX_MEMORY),
+                  NAME),
+        st.builds(lambda s, c: L.Msg(L.MEMORY_QUERY, s, cursor=c), seq, U8),
+        st.builds(lambda s, r, i, d, mk, ln, nm: L.Msg(
+            L.MEMORY_REPORT, s, room=r, order_id=i, dropped=d, marks=mk, learned=ln,
+            room_name=nm), seq, U8, U32, U8,
+            st.lists(st.tuples(I32, I32, st.integers(0, 2)), max_size=L.MAX_MEMORY),
+            st.lists(st.tuples(I32, I32, st.integers(0, 1)), max_size=L.MAX_MEMORY),
+            st.just("") | NAME),
         st.builds(lambda s, o, v: L.Msg(L.ACK, s, of=o, value=v), seq, U8, U32),
         st.builds(lambda s, o, r, v, t: L.Msg(L.NACK, s, of=o, reason=r, value=v, text=t),
                   seq, U8, U8, U32, st.text(max_size=20)),
@@ -354,6 +373,45 @@ def test_telemetry_obstacle_list_is_bounded():
               obstacles=[(0, 0)] * (L.MAX_OBSTACLES + 1), room_name="")
     with pytest.raises(L.LinkError):
         L.encode(m)
+
+
+@pytest.mark.parametrize("m", [
+    L.Msg(L.MEMORY, 1, points=[(0, 0, 0)] * (L.MAX_MEMORY + 1), room="a"),
+    L.Msg(L.MEMORY, 1, points=[(0, 0, 2)], room="a"),               # no kind 2
+    L.Msg(L.MEMORY, 1, points=[(0, 0)], room="a"),                  # no kind at all
+    L.Msg(L.MEMORY, 1, points=[], room=""),
+    L.Msg(L.MEMORY_REPORT, 1, room=0, order_id=1, dropped=0, marks=[(0, 0, 3)], learned=[],
+          room_name="a"),
+    L.Msg(L.MEMORY_REPORT, 1, room=0, order_id=1, dropped=256, marks=[], learned=[],
+          room_name="a"),
+])
+def test_memory_messages_refuse_what_does_not_fit(m):
+    with pytest.raises(L.LinkError):
+        L.encode(m)
+
+
+def test_memory_decode_refuses_bad_marks_and_counts():
+    good = L.encode(L.Msg(L.MEMORY_REPORT, 1, room=0, order_id=1, dropped=0,
+                          marks=[(1, 2, L.CONFIRMED)], learned=[], room_name="a"))
+    bad_mark = bytearray(good)
+    bad_mark[L.HEADER_LEN + 6 + 1 + 8] = 3                          # the mark: 3
+    bad_count = bytearray(good)
+    bad_count[L.HEADER_LEN + 6] = 5                                 # 5 marks, 1 there
+    for b in (bytes(bad_mark), bytes(bad_count)):
+        with pytest.raises(L.LinkError) as e:
+            L.decode(b)
+        assert (e.value.reason, e.value.type) == (L.R_MALFORMED, L.MEMORY_REPORT)
+
+
+def test_the_largest_memory_messages_fit_the_serial_payload():
+    pts = [(-0x80000000, 0x7FFFFFFF, 1)] * L.MAX_MEMORY
+    name = "r" * L.MAX_NAME
+    m = L.encode(L.Msg(L.MEMORY, 1, points=pts, room=name))
+    r = L.encode(L.Msg(L.MEMORY_REPORT, 1, room=0, order_id=1, dropped=0,
+                       marks=[(0, 0, 2)] * L.MAX_MEMORY, learned=pts, room_name=name))
+    assert len(m) - L.HEADER_LEN <= L.MAX_PAYLOAD_SERIAL
+    assert len(r) - L.HEADER_LEN <= L.MAX_PAYLOAD_SERIAL
+    assert L.decode(r, L.MAX_PAYLOAD_SERIAL).learned == pts
 
 
 def test_nack_text_is_cut_at_a_character_boundary():
