@@ -12,7 +12,9 @@
 * :class:`Station` is transport-independent: ``handle(message bytes) -> reply bytes or None``.
   The ISO-TP endpoint hands it the same message bytes; :meth:`Station.telemetry` makes the
   unsolicited TELEMETRY. It holds the two slots (firmware/slots.py) and the planner, answers
-  HELLO, runs the upload (docs/link.md) and takes orders and cancels.
+  HELLO, runs the upload (docs/link.md), takes orders and cancels, and the obstacle memory
+  (MEMORY in, MEMORY_REPORT out: the planner's ``recall``, firmware/recall.py, docs/memory.md;
+  a new planner after a commit starts with none, and the host ships it again).
 * :class:`SerialLink` frames messages with COBS and CRC-16 (shared/cobs.py) on a port with
   ``readinto(buf) -> n or None`` and ``write(data)``: a board's ``machine.UART`` as it is, or
   :class:`PtyPort` (a pty, or any tty, by path) on the unix port and CPython.

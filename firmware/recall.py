@@ -236,8 +236,7 @@ class Recall:
     def _harvest(self, p):
         f = p.field
         n = f.n
-        if n < self.seen:
-            self.seen = n                   # the field was reset without a take-up
+        self.seen = min(self.seen, n)       # the field was reset without a take-up
         r = self.cur
         if n == self.seen or r < 0 or r >= self.rooms:
             self.seen = n
@@ -366,7 +365,7 @@ def _cheb(dx, dy):
         dx = -dx
     if dy < 0:
         dy = -dy
-    return dx if dx > dy else dy
+    return max(dy, dx)
 
 
 def _near(dx, dy, d):

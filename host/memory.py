@@ -328,8 +328,8 @@ def _file(where: str) -> Path:
 
 def describe(store: MemoryStore) -> str:
     """The store as text: per room its visits and points."""
-    lines = [f"obstacle memory of {store.building or '(unnamed building)'}: {store.trips} "
-             f"trips merged"]
+    head = f"obstacle memory of {store.building or '(unnamed building)'}: {store.trips} trips"
+    lines = [head + " merged"]
     if not any(r.points for r in store.rooms.values()):
         lines.append("no points remembered")
     for name, r in sorted(store.rooms.items()):

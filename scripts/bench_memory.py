@@ -35,10 +35,10 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from host.memory import MemoryStore  # noqa: E402
-from shared import link as L  # noqa: E402
-from sim.generate import _distance_field, random_building_scenario, random_scenario  # noqa: E402
-from sim.runner import run_scenario  # noqa: E402
+from host.memory import MemoryStore
+from shared import link as L
+from sim.generate import _distance_field, random_building_scenario, random_scenario
+from sim.runner import run_scenario
 
 OFFICE = os.path.join(os.path.dirname(__file__), "..", "examples", "office.toml")
 STALE_M = 0.25          # a remembered point this close to a removed obstacle is stale

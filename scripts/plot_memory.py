@@ -17,17 +17,17 @@ import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-import matplotlib  # noqa: E402
+import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-from host.memory import MemoryStore  # noqa: E402
-from host.plots import _obstacles, _walls  # noqa: E402
-from host.tables import build_image  # noqa: E402
-from shared import link as L  # noqa: E402
-from sim.runner import make_world, run_scenario  # noqa: E402
-from sim.scenario import load_scenario  # noqa: E402
+from host.memory import MemoryStore
+from host.plots import _obstacles, _walls
+from host.tables import build_image
+from shared import link as L
+from sim.runner import make_world, run_scenario
+from sim.scenario import load_scenario
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 DEFAULT = os.path.join(HERE, "..", "tests", "host", "memory-lab.toml")

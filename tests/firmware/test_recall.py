@@ -170,7 +170,7 @@ def test_a_new_charge_is_learned_at_the_point_the_stick_measured():
     p.stick.sense(p.odo.x_um, p.odo.y_um, p.odo.heading())
     assert p.stick.hit and abs(p.stick.py_um - 150_000) < 1000
     assert p.field.add_charge(p.stick.px_um, p.stick.py_um, p.odo.x_um, p.odo.y_um, 1)
-    (cx, cy), = _charges_mm(p)
+    (_cx, cy), = _charges_mm(p)
     assert cy >= 250
     p.recall.step(p)
     (x, y, kind), = p.recall.learned(0)
@@ -394,13 +394,13 @@ def test_a_trip_with_memory_allocates_nothing_and_matches_cpython(tmp_path):
     script = tmp_path / "locked.py"
     script.write_text(_LOCKED_TRIP % {"rec": str(rec_path), "image": str(img_path)})
     env = dict(os.environ, MICROPYPATH=f"{ROOT}:{HERE}")
-    mp = subprocess.run([exe, str(script)], capture_output=True, text=True, env=env,
+    mp = subprocess.run([exe, str(script)], check=False, capture_output=True, text=True, env=env,
                         timeout=300, cwd=ROOT)
     assert mp.returncode == 0, mp.stdout + mp.stderr
     cp_script = tmp_path / "plain.py"
     cp_script.write_text("import sys\n" + _NO_LOCK + (_LOCKED_TRIP % {
         "rec": str(rec_path), "image": str(img_path)}).replace("import micropython\n", ""))
-    cp = subprocess.run([sys.executable, str(cp_script)], capture_output=True, text=True,
+    cp = subprocess.run([sys.executable, str(cp_script)], check=False, capture_output=True, text=True,
                         env=dict(os.environ, PYTHONPATH=f"{ROOT}:{HERE}"), timeout=300, cwd=ROOT)
     assert cp.returncode == 0, cp.stderr
     assert mp.stdout == cp.stdout
@@ -418,7 +418,7 @@ def test_the_replay_with_memory_is_the_recording_under_micropython(tmp_path):
     exe = micropython_or_skip()
     rec, rec_path, img_path = _trip2_recording(tmp_path)
     args = [str(HERE / "mp_replay.py"), str(rec_path), str(img_path)]
-    mp = subprocess.run([exe, *args], capture_output=True, text=True, timeout=300, cwd=ROOT,
+    mp = subprocess.run([exe, *args], check=False, capture_output=True, text=True, timeout=300, cwd=ROOT,
                         env=dict(os.environ, MICROPYPATH=str(ROOT)))
     assert mp.returncode == 0, mp.stderr
     assert mp.stdout.splitlines() == rec.output_lines()
@@ -432,7 +432,7 @@ def test_a_trip_with_memory_stays_in_31_bits(tmp_path):
     from tests.firmware.int31 import I31, Buf31
     from tests.firmware.test_micropython import _i31_planner
 
-    rec, rec_path, img_path = _trip2_recording(tmp_path)
+    rec, rec_path, _img = _trip2_recording(tmp_path)
     reader = mp_replay.Reader(str(rec_path))
     planner = _i31_planner(reader, rec.image)
     mp_replay.remember(planner, [tuple(I31(v) for v in p) for p in reader.recall])

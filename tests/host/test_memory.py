@@ -9,8 +9,7 @@ from hypothesis import strategies as st
 
 from host.cli import main as bengala
 from host.errors import InputError
-from host.memory import (CAPACITY, MAX_MISSES, MAX_UNCONFIRMED, MemoryStore, RoomReport,
-                         TripReport)
+from host.memory import CAPACITY, MAX_MISSES, MAX_UNCONFIRMED, MemoryStore, RoomReport, TripReport
 from shared import link as L
 
 C, R, U = L.CONFIRMED, L.REFUTED, L.UNTOUCHED

@@ -6,6 +6,7 @@ after each order and is merged into the store's file; the memory goes out with t
 orders; the third trip, the first one's again, bends round the box from the start: it is
 shorter and the stick touches less."""
 
+import itertools
 import math
 import time
 
@@ -32,7 +33,7 @@ def _path(hub, order_id):
     """The AGV's path length during an order, from its TELEMETRY poses [m]."""
     pts = [e["building"] for _, k, e in hub.since(0)
            if k == "telemetry" and e["order_id"] == order_id and e["state"] == "driving"]
-    return sum(math.dist(a, b) for a, b in zip(pts, pts[1:]))
+    return sum(math.dist(a, b) for a, b in itertools.pairwise(pts))
 
 
 def test_a_trip_repeated_remembers_the_box_and_goes_round_it(tmp_path):
