@@ -114,6 +114,7 @@ def one(args) -> dict:
             gone = scn.obstacles[k]
             moved = dataclasses.replace(scn, obstacles=scn.obstacles[:k] + scn.obstacles[k + 1:])
             out["removed"] = {"index": k, "stale": counts[k]}
+            out["fresh"] = _trip(moved, img, MemoryStore(), settings)   # no memory at all
             for _ in range(aging):
                 row = _trip(moved, img, store, settings)
                 row["stale"] = _near(gone, _points(store, scn.floorplan))
@@ -161,6 +162,14 @@ def report(rows: list[dict], trips: int, aging: int) -> str:
                          f"stale left {sum(t['stale'] for t in ts)}, success "
                          f"{sum(t['ok'] for t in ts)}/{len(ts)}, refuted "
                          f"{sum(t['refuted'] for t in ts)}, aged out {sum(t['aged_out'] for t in ts)}")
+        fresh_ok = sum(r["fresh"]["ok"] for r in aged)
+        lines.append(f"  the changed room without any memory: success {fresh_ok}/{len(aged)}")
+        for k in range(aging):
+            both = [r for r in aged if r["fresh"]["ok"] and r["aging"][k]["ok"]]
+            pr = [r["aging"][k]["path_m"] / r["fresh"]["path_m"] for r in both]
+            tr = [r["aging"][k]["time_s"] / r["fresh"]["time_s"] for r in both]
+            lines.append(f"  trip +{k + 1} against it ({len(both)} both ok): path median "
+                         f"{_med(pr):.3f}, time median {_med(tr):.3f}")
         first = [next((k + 1 for k, t in enumerate(r["aging"]) if t["stale"] == 0), None)
                  for r in aged]
         within = [f for f in first if f is not None]
