@@ -131,8 +131,10 @@ def _thin(traj: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(out, dtype=np.float32)
 
 
-def _run_bengala(scn) -> tuple[dict[str, Any], np.ndarray, list[tuple[float, float]]]:
-    """run_scenario with a timing Planner; the row's planner fields, the trajectory, charges."""
+def _run_bengala(scn, settings: dict[str, int] | None = None
+                 ) -> tuple[dict[str, Any], np.ndarray, list[tuple[float, float]]]:
+    """run_scenario with a timing Planner and the firmware Config ``settings`` (name ->
+    int); the row's planner fields, the trajectory, charges."""
     import sim.runner as runner
     from firmware.planner import Planner
 
@@ -154,7 +156,7 @@ def _run_bengala(scn) -> tuple[dict[str, Any], np.ndarray, list[tuple[float, flo
 
     runner.Planner = TimedPlanner
     try:
-        res = runner.run_scenario(scn)
+        res = runner.run_scenario(scn, tune=_tuner(settings) if settings else None)
     finally:
         runner.Planner = Planner
     o = res.orders[0]
@@ -166,6 +168,40 @@ def _run_bengala(scn) -> tuple[dict[str, Any], np.ndarray, list[tuple[float, flo
            "step_cost_mean_us": sum(ns) / len(ns) / 1000 if ns else None,
            "detections": int(o.charges)}
     return row, res.trajectory, [(x, y) for _room, x, y, _b in res.charges]
+
+
+def _tuner(settings: dict[str, int]) -> Callable[[Any], None]:
+    def tune(cfg: Any) -> None:
+        for k, v in settings.items():
+            setattr(cfg, k, v)
+    return tune
+
+
+def parse_settings(items: Sequence[str]) -> dict[str, int]:
+    """``NAME=INT`` items (``--set``) -> {name: int}, every name a firmware Config setting.
+
+    :raises BenchError: not NAME=INT, an unknown name, or a value that is not an integer
+    """
+    from firmware.config import Config
+
+    known = vars(Config())
+    out: dict[str, int] = {}
+    for item in items:
+        name, eq, value = item.partition("=")
+        name = name.strip()
+        if not eq or not name:
+            raise BenchError(f"--set {item}: expected NAME=INT, e.g. kappa_q8=384")
+        if name not in known:
+            near = ", ".join(sorted(k for k in known if name[:4] in k)[:6])
+            raise BenchError(f"--set {item}: {name} is not a firmware Config setting"
+                             + (f" (similar: {near})" if near else "")
+                             + "; firmware/config.py lists them")
+        try:
+            out[name] = int(value, 0)
+        except ValueError:
+            raise BenchError(f"--set {item}: {value!r} is not an integer "
+                             f"(the default of {name} is {known[name]})") from None
+    return out
 
 
 def _run_baseline(name: str, scn) -> tuple[dict[str, Any], np.ndarray]:
@@ -188,10 +224,12 @@ def _finite(v: Any) -> float | None:
 
 
 def run_one(index: int, seed: int, kind: str, planner: str,
-            time_limit_s: float | None = None) -> Run:
+            time_limit_s: float | None = None, settings: dict[str, int] | None = None) -> Run:
     """Run scenario ``generate(seed, kind)`` (the suite's ``index``-th) with ``planner``.
 
     ``planner`` "shortest" computes the reference path instead (row key ``shortest_m``).
+    ``settings``: firmware Config values for bengala's runs (``--set``; the baselines
+    ignore them).
     A run that raises gives a row with outcome ``error: <exception>`` (a failure): one bad
     scenario does not stop the benchmark.
     """
@@ -216,7 +254,7 @@ def run_one(index: int, seed: int, kind: str, planner: str,
     traj, charges, error = None, [], None
     try:
         if planner == BENGALA:
-            row, traj, charges = _run_bengala(scn)
+            row, traj, charges = _run_bengala(scn, settings)
         else:
             row, traj = _run_baseline(planner, scn)
     except Exception as e:  # noqa: BLE001 - reported in the row, the bench goes on
@@ -240,7 +278,7 @@ def _error(e: BaseException) -> str:
     return f"{type(e).__name__}: {e}{at}"
 
 
-def _run_task(task: tuple[int, int, str, str, float | None]) -> Run:
+def _run_task(task: tuple[int, int, str, str, float | None, dict[str, int] | None]) -> Run:
     return run_one(*task)
 
 
@@ -263,6 +301,7 @@ class Bench:
     wall_s: float
     summary: dict[str, Any] = field(default_factory=dict)
     time_limit_s: float | None = None             # the override, if any
+    settings: dict[str, int] = field(default_factory=dict)   # bengala's --set values
 
     def scenario(self, index: int) -> SuiteScenario:
         """The suite's scenario ``index`` as it was run."""
@@ -271,13 +310,15 @@ class Bench:
 
 def run_bench(n: int, seed: int, planners: Sequence[str], jobs: int = 1,
               progress: Callable[[int, int], None] | None = None,
-              time_limit_s: float | None = None) -> Bench:
+              time_limit_s: float | None = None,
+              settings: dict[str, int] | None = None) -> Bench:
     """Run the suite's ``n`` scenarios from ``seed`` with ``planners``.
 
     :param jobs: worker processes; 1 runs everything in this process, in order
     :param progress: called as ``progress(done, total)`` after every finished run
     :param time_limit_s: replaces every scenario's time limit [s simulated] (quick looks
         and tests; the suite's own limit is 60 s + 6 s per metre of the reference path)
+    :param settings: firmware Config values for bengala's runs (:func:`parse_settings`)
     :raises BenchError: n < 1, seed < 0, jobs < 1, or no planner
     """
     if n < 1:
@@ -290,7 +331,7 @@ def run_bench(n: int, seed: int, planners: Sequence[str], jobs: int = 1,
         raise BenchError("--planners: no planner")
     kinds = [KINDS[i % len(KINDS)] for i in range(n)]
     ref = "shortest" if baselines_available() else None
-    tasks = [(i, seed + i, kinds[i], p, time_limit_s) for i in range(n)
+    tasks = [(i, seed + i, kinds[i], p, time_limit_s, settings or None) for i in range(n)
              for p in ((ref,) if ref else ()) + tuple(planners)]
     t0 = time.perf_counter()
     runs: list[Run] = []
@@ -331,7 +372,7 @@ def run_bench(n: int, seed: int, planners: Sequence[str], jobs: int = 1,
         if not row["success"]:
             failures[(row["index"], row["planner"])] = r
     b = Bench(n, seed, tuple(planners), jobs, rows, shortest, failures, wall,
-              time_limit_s=time_limit_s)
+              time_limit_s=time_limit_s, settings=dict(settings or {}))
     b.summary = summarize(rows, tuple(planners))
     return b
 

@@ -121,6 +121,7 @@ def text_lines(b: Bench) -> list[str]:
 def json_document(b: Bench, command: str) -> dict[str, Any]:
     """Every row and the summary (the ``--json`` file)."""
     return {"command": command, "commit": commit(), "seed": b.seed, "scenarios": b.n,
+            "settings": dict(b.settings),
             "planners": list(b.planners), "jobs": b.jobs, "wall_s": b.wall_s,
             "success": "reached with 0 collisions",
             "path_ratio": "path_length_m / shortest_m (sim.baselines.shortest_path: full "

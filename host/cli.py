@@ -789,11 +789,12 @@ def _upload_can(a: argparse.Namespace, buf: bytes, img: Any) -> int:
 def _cmd_bench(a: argparse.Namespace) -> int:
     """Run the benchmark suite (host/bench.py, docs/bench.md); print the figures, write the
     JSON and the report if asked. Exit 0 when it ran, whatever the figures."""
-    from host.bench import BenchError, parse_planners, run_bench
+    from host.bench import BenchError, parse_planners, parse_settings, run_bench
 
     jobs = a.jobs if a.jobs is not None else (os.cpu_count() or 1)
     try:
         planners = parse_planners(a.planners)
+        settings = parse_settings(a.set)
     except BenchError as e:
         raise UsageError(str(e)) from None
     if not 1 <= a.scenarios <= 100_000:
@@ -813,7 +814,9 @@ def _cmd_bench(a: argparse.Namespace) -> int:
             raise UsageError(f"{rep}: --report: cannot write: the folder {rep.parent} does "
                              "not exist")
     command = (f"bengala bench --scenarios {a.scenarios} --seed {a.seed} --planners "
-               f"{','.join(planners)} --jobs {jobs}" + (f" --json {a.json}" if a.json else "")
+               f"{','.join(planners)} --jobs {jobs}"
+               + "".join(f" --set {k}={v}" for k, v in settings.items())
+               + (f" --json {a.json}" if a.json else "")
                + (f" --report {a.report}" if a.report else ""))
 
     from tqdm import tqdm  # type: ignore[import-untyped]
@@ -825,7 +828,7 @@ def _cmd_bench(a: argparse.Namespace) -> int:
             bar.update(done - bar.n)
 
         try:
-            b = run_bench(a.scenarios, a.seed, planners, jobs, progress)
+            b = run_bench(a.scenarios, a.seed, planners, jobs, progress, settings=settings)
         except BenchError as e:
             raise UsageError(str(e)) from None
 
@@ -863,6 +866,9 @@ def _add_bench_parser(sub: Any) -> None:
                             "available)")
     bench.add_argument("--jobs", type=int, default=None, metavar="J",
                        help="worker processes (default: the CPU count; 1: in this process)")
+    bench.add_argument("--set", action="append", default=[], metavar="NAME=INT",
+                       help="a firmware Config setting for bengala's runs (repeatable), e.g. "
+                            "--set kappa_q8=512; firmware/config.py lists them")
     bench.add_argument("--json", metavar="FILE", help="write every run and the summary as JSON")
     bench.add_argument("--report", metavar="DIR",
                        help="write DIR/report.md with its PNG figures, the failure gallery "

@@ -148,6 +148,9 @@ def _user_error(capsys, argv) -> str:
     (["--planners", ""], "empty name"),
     (["--seed", "-3"], "--seed: must be >= 0"),
     (["--jobs", "0"], "--jobs: must be at least 1"),
+    (["--set", "kappa"], "expected NAME=INT"),
+    (["--set", "kappa=3"], "kappa is not a firmware Config setting (similar: kappa_q8)"),
+    (["--set", "kappa_q8=1.5"], "'1.5' is not an integer (the default of kappa_q8 is 384)"),
     (["--report", "/nonexistent-dir/sub/rep"], "does not exist"),
     (["--json", "/nonexistent-dir/b.json"], "does not exist"),
 ])
@@ -167,3 +170,16 @@ def test_bengala_bench_prints_and_writes(capsys, tmp_path):
                                      "bengala --jobs 1")
     assert [r["name"] for r in doc["rows"]] == ["none-43"]
     assert "| bengala |" in (rep / "report.md").read_text()
+
+
+def test_set_changes_bengalas_firmware_settings_and_is_recorded():
+    """--set reaches the firmware's Config in the worker processes: with the stick's reach cut
+    to nothing the AGV places no charge (and drives into the box); the default places some."""
+    kw = dict(n=3, seed=SEED, planners=("bengala",), jobs=2, time_limit_s=20.0)
+    assert KINDS[1:3] == ("circle", "box")
+    plain = B.run_bench(**kw)
+    blind = B.run_bench(**kw, settings=B.parse_settings(["reach_mm=0", "guard=0"]))
+    assert sum(r["detections"] for r in plain.rows[1:]) > 0
+    assert sum(r["detections"] for r in blind.rows) == 0
+    assert blind.settings == {"reach_mm": 0, "guard": 0}
+    assert json_document(blind, "x")["settings"] == {"reach_mm": 0, "guard": 0}
