@@ -17,15 +17,16 @@ least ``delta`` (cfg.progress_q16).
   ``away_mm`` from it, closes the loop: no point of this boundary met the target. It goes
   round once more and leaves at the best lv of the first round (less ``delta`` / 2),
   and from then on GO follows the room field alone (``strict``: charges off), so that lv
-  only grows between two boundaries. A second closed round without leaving, ``max_loops``
-  closed loops in one leg, or an episode longer than ``max_follow_mm`` or ``max_follow_s``
-  end the leg UNREACHABLE.
+  only grows between two boundaries. A first round longer than ``max_follow_mm`` or
+  ``max_follow_s`` also begins the second round (a loop counted); a second round that
+  closes or runs that long, or more than ``max_loops`` loops in one leg, end the leg
+  UNREACHABLE.
 
-Why it terminates (docs/navigation.md, "Stagnation", has the argument in full): mark only
-grows, by delta at least each time, and is bounded by lv at the target; a GO phase ends
-within watch_mm / watch_s after the last raise; a FOLLOW episode within max_follow_mm and
-max_follow_s; every FOLLOW episode either raises mark or counts a closed loop, at most
-max_loops of them.
+Why it terminates (docs/navigation.md section 5 has the argument in full): mark rises by
+delta at least each time and is bounded by lv at the target; it is lowered only when a
+second round leaves, which counts a loop, at most max_loops of them; a GO phase ends within
+watch_s steps after mark last changed, moving or not; a FOLLOW episode within two rounds of
+max_follow_s.
 
 Nothing allocates; lv values stay within +-2**26.
 """

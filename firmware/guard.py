@@ -11,7 +11,8 @@ corners the fan saw a moment before) and against the walls of the configuration 
 clearance it has now.
 
 ``filter`` keeps the control law's command when it is safe; otherwise it takes the safe
-steering nearest to it at creeping speed, else a straight back-off, else a stop.
+steering nearest to it at creeping speed, else a backward arc (0, +-40 or +-80 deg), else a
+stop.
 ``follow`` picks the command that keeps an obstacle on one side at ``follow_mm`` (boundary
 following, firmware/escape.py): the first steering, from the obstacle's side outward, whose
 sweep keeps that clearance.
