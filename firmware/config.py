@@ -26,6 +26,9 @@ class Config:
         self.kappa_q8 = 384             # charge strength factor kappa, Q8 (1.5)
         self.beta_q4 = 15               # A_N budget: charges' value <= beta * v at the robot,
         #                                 Q4 (15/16); 0 = no budget (A_N = 1)
+        self.charge_images = 1          # the charge kernel (firmware/kernel.py): 1: the
+        #                                 rectangle's Green's function by images (walls at 0);
+        #                                 0: the paper's log r charge (docs/navigation.md 3)
         self.guard_mm = 300             # rho: radius to keep clear around an obstacle point
         self.arrive_mm = 20             # door reached within this distance of its segment [mm]
         self.goal_mm = 20               # a goal point reached within this distance [mm]

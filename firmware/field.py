@@ -24,6 +24,14 @@ The policy for A_c and A_N (docs/navigation.md has the reasoning and the figures
   This is the paper's "A_N grows with the number of charges", computed afresh each step so that
   charges far behind the robot do not weaken the ones in front of it for good.
 
+``images`` 0 (Config.charge_images) puts the paper's log r kernel in G's place:
+G = -(1/2 pi) ln(r / 1 m), K = (p - c) / |p - c|**2, no images. Its value needs a reference
+length (1 m here), and it is negative beyond it: C then sums terms of both signs, A_N is 1
+whenever C <= beta v (in particular C <= 0, the AGV about 1 m or more from the charges), and
+the budget no longer keeps the walls above the AGV: they are at sum_j a_j G_j, below 0 far from
+the charges (docs/navigation.md section 3). The reference length is arbitrary and only A_N
+depends on it.
+
 Nothing here allocates after ``__init__``; every intermediate stays below 2**30.
 """
 
@@ -40,6 +48,8 @@ except ImportError:
         return x
 
 _LN2_2000 = const(23258)       # ln(2)/2000 = 23258 * 2**-26: value of a charge per (b * -S)
+_LOG2_1M = const(1699451)      # log2(8000**2), Q16: S of the log r kernel at r = 1 m (8000
+#                                units of 1/8 mm), its reference length
 
 
 class Field:
@@ -50,9 +60,12 @@ class Field:
     :param guard_mm: guard radius rho around an obstacle point [mm] (AGV radius + margin)
     :param kappa_q8: kappa, Q8 (384 = 1.5)
     :param beta_q4: the A_N budget beta, Q4 (15 = 15/16); 0 keeps A_N = 1
+    :param images: 1: the rectangle's Green's function by images (walls at 0); 0: the
+        paper's log r charge
     """
 
-    def __init__(self, image, max_charges=64, guard_mm=300, kappa_q8=384, beta_q4=15):
+    def __init__(self, image, max_charges=64, guard_mm=300, kappa_q8=384, beta_q4=15,
+                 images=1):
         self.rt = RoomTable(image)
         self.tab = self.rt                          # the room field's source: rt or goal
         self.goal = GoalField(image.spacing_um)
@@ -60,6 +73,7 @@ class Field:
         self.guard_mm = guard_mm
         self.kr = (kappa_q8 * guard_mm) >> 8        # kappa * rho [mm]
         self.beta_q4 = beta_q4                      # budget beta, Q4: C <= beta v at the robot
+        self.images = images                        # the kernel: 1 images, 0 log r
         self.wm = 8192                              # charge weight 1/A_N = wm * 2**we
         self.we = -13
         self.cx = [0] * max_charges                 # charge position [1/8 mm], config frame
@@ -136,9 +150,10 @@ class Field:
         k = self.kk
         wm = self.wm
         we = self.we
+        images = self.images
         for j in range(0 if self.plain else self.n):
             bm = self.bm[j]
-            green(k, self.cx[j], self.cy[j], px, py, self.L2, self.W2, True)
+            green(k, self.cx[j], self.cy[j], px, py, self.L2, self.W2, True, images)
             s = nshift(absmax(k.x, k.y), 14)
             # K in 1/(1/8 mm) = K [1/mm] / 8: hence the + 3
             a.add((((k.x >> s) * bm) >> 14) * wm, (((k.y >> s) * bm) >> 14) * wm,
@@ -164,17 +179,24 @@ class Field:
 
     # --- values --------------------------------------------------------------------------
     def _charges_value(self, x_um, y_um):
-        """C = sum_j a_j G_j at a point -> acc.x * 2**acc.e (>= 0)."""
+        """C = sum_j a_j G_j at a point -> acc.x * 2**acc.e (>= 0 with images; log r: any
+        sign, each term positive within 1 m of its charge, negative beyond)."""
         t = self.tab
         a = self.acc
         a.clear()
         px = (x_um - t.ox_um) // 125                 # [1/8 mm]; S does not depend on the
         py = (y_um - t.oy_um) // 125                 # unit (the 36 signs sum to 0)
+        images = self.images
         for j in range(self.n):
-            sj = -green(self.kk, self.cx[j], self.cy[j], px, py, self.L2, self.W2, False)
-            if sj <= 0:
+            sj = -green(self.kk, self.cx[j], self.cy[j], px, py, self.L2, self.W2, False,
+                        images)
+            if not images:
+                sj += _LOG2_1M                       # -log2((r / 1 m)**2), Q16
+                if sj == 0:
+                    continue
+            elif sj <= 0:
                 continue
-            s = nshift(sj, 14)
+            s = nshift(absmax(sj, 0), 14)
             # a_j G_j = (ln 2 / 2000) b_j (-S_j) 2**-16
             a.add((((sj >> s) * self.bm[j]) >> 14) * _LN2_2000, 0, self.be[j] + s - 28)
 
@@ -189,7 +211,7 @@ class Field:
         r2 = self.r2
         norm14(r1, self.acc.x, self.acc.e)          # C
         if r1.m == 0:
-            return
+            return                                  # C <= 0 (log r, far away): A_N = 1
         t = self.tab
         t.value(rx_um, ry_um)
         norm14(r2, t.vm * self.beta_q4, t.ve - 4)   # beta v

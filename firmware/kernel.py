@@ -12,6 +12,11 @@ the terms have it.
 The kernel works in config-frame units of 1/8 mm (the field passes them so; any unit works:
 K scales with it, S does not, since the 36 signs sum to 0). Normalising before squaring keeps
 every product below 2**30 whether the image is 1 cm or 90 m away.
+
+``images`` 0 is the paper's kernel instead (Config.charge_images, docs/navigation.md section 3):
+the direct term alone, G = -(1/2 pi) ln r, harmonic inside but not 0 on the walls. Its S is
+then log2(|p - c|**2) in the caller's unit squared: the caller fixes the reference length
+(firmware/field.py: 1 m).
 """
 
 from firmware.fixmath import absmax, log2_q16
@@ -23,24 +28,32 @@ except ImportError:
         return x
 
 _M26 = const(1 << 26)
+_RING = (-1, 0, 1)             # image cells: one ring
+_SIGNS = (1, -1)               # the reflections
+_DIRECT = (0,)                 # log r: the charge itself, no image
+_PLAIN = (1,)
 
 
-def green(k, cx, cy, px, py, L2, W2, grad):
+def green(k, cx, cy, px, py, L2, W2, grad, images=1):
     """The kernel of a unit charge at c, seen from p; ``L2``, ``W2``: twice the extents.
 
     grad true: K = sum_i s_i (p - c_i) / |p - c_i|**2 [1/unit] -> k.x, k.y, k.e (block float,
     < 2**28); returns 0. grad false: returns S = sum_i s_i log2(|p - c_i|**2) in Q16, so that
     G = -(ln 2 / 4 pi) S 2**-16 (S < 0 inside, ~0 on the walls, |S| < 2**22).
+    ``images`` 0: the direct term only (the paper's log r; S = log2(|p - c|**2 [unit**2]), Q16,
+    |S| < 2**22 for |p - c| < 2**21 units; L2, W2 unused).
     """
     kx = 0
     ky = 0
     ke = 0
     acc = 0
-    for mx in (-1, 0, 1):
-        for sx in (1, -1):
+    cells = _RING if images else _DIRECT
+    signs = _SIGNS if images else _PLAIN
+    for mx in cells:
+        for sx in signs:
             dx = px - (sx * cx + mx * L2)
-            for my in (-1, 0, 1):
-                for sy in (1, -1):
+            for my in cells:
+                for sy in signs:
                     dy = py - (sy * cy + my * W2)
                     m = absmax(dx, dy)
                     if m == 0:
