@@ -80,7 +80,8 @@ class Planner:
                              % (image.radius_mm, cfg.radius_mm))
         self.image = image
         self.cfg = cfg
-        self.field = Field(image, cfg.max_charges, cfg.guard_mm, cfg.kappa_q8, cfg.beta_q4)
+        self.field = Field(image, cfg.max_charges, cfg.guard_mm, cfg.kappa_q8, cfg.beta_q4,
+                           cfg.charge_images)
         self.stick = Stick(cfg)
         self.mem = Memory(cfg.memory_points, 160, cfg.memory_spacing_mm, 1200)
         self.guard = Guard(cfg, self.mem)
