@@ -23,8 +23,10 @@ board and closes the loop (docs/memory.md has the design and the figures):
   ``recall_beyond_mm`` beyond it (no echo: nothing within the sensors' range_max_mm): free space
   where the obstacle was. A trip's mark is CONFIRMED when any step confirmed it, else REFUTED
   after ``recall_refutes`` refuting steps, else UNTOUCHED. The middle of a narrow gap is free
-  space by definition: it is confirmed by an echo of the gap's sides (within gap_mm / 2 +
-  recall_confirm_mm) and never refuted; it ages out on the host when left unconfirmed.
+  space by definition: it is confirmed by both of the gap's sides, two echoes within gap_mm /
+  2 + recall_confirm_mm of it whose own middle is within recall_confirm_mm of it (or by one
+  echo within recall_confirm_mm: something in the gap), never by one side alone (the other
+  may have gone), and never refuted; it ages out on the host when left unconfirmed.
 * **Learn.** Every charge the planner adds during the trip (stick touches, narrow gaps, stall
   sweeps) is a *learned* point of the room, at the obstacle point the stick measured (not the
   charge's position, which is kept a grid cell inside the configuration space); a learned
@@ -323,7 +325,11 @@ class Recall:
             dy = self.my[i] - y
             if dx > box or dx < -box or dy > box or dy < -box:
                 continue
-            c = self.confirm_mm if self.mk[i] == TOUCH else self.gap_confirm_mm
+            if self.mk[i] != TOUCH:                     # a gap's middle: never refuted
+                if self._sides(st, self.mx[i], self.my[i]) and self.conf[i] < _SAT:
+                    self.conf[i] += 1
+                continue
+            c = self.confirm_mm
             hit = 0
             for s in range(st.n):
                 if st.range_mm[s] >= 0 and _near(st.gx_um[s] // 1000 - self.mx[i],
@@ -333,8 +339,6 @@ class Recall:
             if hit:
                 if self.conf[i] < _SAT:
                     self.conf[i] += 1
-                continue
-            if self.mk[i] != TOUCH:
                 continue
             if not dirs:
                 th = o.heading()
@@ -357,6 +361,31 @@ class Recall:
                     if self.ref[i] < _SAT:
                         self.ref[i] += 1
                     break
+
+
+    def _sides(self, st, x, y):
+        """1 when the narrow gap whose middle is (x, y) [mm] is still there: two echoes (or
+        one, taken twice) within gap_confirm_mm of the middle whose own middle is within
+        confirm_mm of it (the gap's two sides, or something in the gap). One side alone does
+        not confirm it: the other may have gone, and the point would never age out."""
+        g = self.gap_confirm_mm
+        c = self.confirm_mm
+        n = st.n
+        for s in range(n):
+            if st.range_mm[s] < 0:
+                continue
+            ax = st.gx_um[s] // 1000 - x
+            ay = st.gy_um[s] // 1000 - y
+            if not _near(ax, ay, g):
+                continue
+            for t in range(s, n):
+                if st.range_mm[t] < 0:
+                    continue
+                bx = st.gx_um[t] // 1000 - x
+                by = st.gy_um[t] // 1000 - y
+                if _near(bx, by, g) and _near((ax + bx) >> 1, (ay + by) >> 1, c):
+                    return 1
+        return 0
 
 
 def _cheb(dx, dy):

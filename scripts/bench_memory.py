@@ -10,9 +10,12 @@ times from the same start: trip 1 with no memory, every later one with the memor
 has merged from the trips before (host/memory.py, the request server's own store and rules;
 the AGV's side is the firmware's, firmware/recall.py, through sim/runner.py's ``memory=``).
 
-Then **aging**: the obstacle with the most remembered points near it (within 25 cm of its
-outline) is taken away, and ``--aging`` more trips are driven with the memory; after each,
-the number of remembered points still near where it stood (stale points) is counted.
+Then **aging**: the obstacle with the most remembered points near it and near no other
+obstacle (within 25 cm of its outline only) is taken away, and ``--aging`` more trips are
+driven with the memory; after each, the number of remembered points still near where it
+stood and near no obstacle left (stale points) is counted. (Obstacles of a random room
+overlap: a point of the one taken away that lies within 25 cm of another is still a true
+point of that other one, and is not counted.)
 
 Prints, per trip, success (reached, no collision), collisions, the median path length and
 time against trip 1 (over the scenarios where both succeeded; all of them, and those where
@@ -65,13 +68,16 @@ def _points(store: MemoryStore, fp) -> list[tuple[float, float]]:
     return out
 
 
-def _near(ob, pts) -> int:
+def _near(ob, pts, others=()) -> int:
+    """The points within STALE_M of obstacle ``ob`` and farther than that from ``others``."""
     if not pts:
         return 0
     xs = np.array([p[0] for p in pts])
     ys = np.array([p[1] for p in pts])
-    d = np.diag(_distance_field([ob], xs, ys))
-    return int(np.sum(d <= STALE_M))
+    near = np.diag(_distance_field([ob], xs, ys)) <= STALE_M
+    if others:
+        near &= np.diag(_distance_field(list(others), xs, ys)) > STALE_M
+    return int(np.sum(near))
 
 
 def _tune(settings: dict):
@@ -108,16 +114,17 @@ def one(args) -> dict:
            "aging": []}
     pts = _points(store, scn.floorplan)
     if aging and scn.obstacles and pts:
-        counts = [_near(ob, pts) for ob in scn.obstacles]
+        obs = scn.obstacles
+        counts = [_near(ob, pts, obs[:k] + obs[k + 1:]) for k, ob in enumerate(obs)]
         k = int(np.argmax(counts))
         if counts[k]:
-            gone = scn.obstacles[k]
-            moved = dataclasses.replace(scn, obstacles=scn.obstacles[:k] + scn.obstacles[k + 1:])
+            gone = obs[k]
+            moved = dataclasses.replace(scn, obstacles=obs[:k] + obs[k + 1:])
             out["removed"] = {"index": k, "stale": counts[k]}
             out["fresh"] = _trip(moved, img, MemoryStore(), settings)   # no memory at all
             for _ in range(aging):
                 row = _trip(moved, img, store, settings)
-                row["stale"] = _near(gone, _points(store, scn.floorplan))
+                row["stale"] = _near(gone, _points(store, scn.floorplan), moved.obstacles)
                 out["aging"].append(row)
     return out
 

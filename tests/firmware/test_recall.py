@@ -157,8 +157,22 @@ def test_the_middle_of_a_narrow_gap_is_confirmed_by_its_sides_and_never_refuted(
     _step(p, [], 20)                                    # free space through it: not refuted
     assert p.recall.marks(0)[0][2] == UNTOUCHED
     p.recall.new_trip()
-    # a side of the gap 300 mm off the middle: sensor 4 (15 deg left) at 400 mm
-    _step(p, [None, None, None, None, 400, None, None])
+    # both sides of the gap, 170 mm either side of the middle: sensors 2 and 4 (15 deg right
+    # and left) at 400 mm
+    _step(p, [None, None, 400, None, 400, None, None])
+    assert p.recall.marks(0)[0][2] == CONFIRMED
+
+
+def test_one_side_of_a_gap_alone_does_not_confirm_it():
+    # the other side has gone (the furniture moved): an echo of the side that is left, every
+    # trip, must not keep the gap's point for ever; it goes untouched and ages out
+    p = _planner(memory=[(2650, 3000, GAP)])
+    _step(p, [None, None, None, None, 400, None, None], 20)
+    assert p.recall.marks(0)[0][2] == UNTOUCHED
+    _step(p, [None, None, None, None, 400, 420, 440], 20)   # that side's face, 3 echoes
+    assert p.recall.marks(0)[0][2] == UNTOUCHED
+    p.recall.new_trip()
+    _step(p, AHEAD)                                     # something in the gap itself
     assert p.recall.marks(0)[0][2] == CONFIRMED
 
 
