@@ -11,7 +11,8 @@
   frame under both, allocates nothing in its control step and stays within 31 bits (the
   checks of tests/firmware/test_micropython.py, on that recording).
 
-The default (images) is unchanged: test_micropython.py and test_field.py cover it.
+The default (images) is unchanged: Config and Field default to it, and test_micropython.py and
+test_field.py cover it.
 """
 
 from __future__ import annotations
@@ -27,7 +28,10 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from firmware.bfloat import Acc
+from firmware.field import Field
 from firmware.kernel import green
+from shared.tableformat import Image
+from sim.nodes import firmware_config
 from tests.firmware import recording
 from tests.firmware import test_micropython as tm
 from tests.firmware.field_reference import (
@@ -69,6 +73,23 @@ def test_log_r_kernel_matches_float64(cx, cy, off, L2, W2):
     assert green(k2, cx, cy, px, py, 0, 0, False, 0) == s
     green(k2, cx, cy, px, py, 0, 0, True, 0)
     assert (k2.x, k2.y, k2.e) == (k.x, k.y, k.e)
+
+
+def test_the_default_is_the_image_kernel():
+    """Config and Field default to images; the planner hands the setting to its field."""
+    from firmware.config import Config
+    from firmware.planner import Planner
+    from host.tables import build_image
+    from sim.scenario import load_scenario
+
+    assert Config().charge_images == 1
+    fp = load_scenario(ROOT / "examples" / "lab-obstacles.toml").floorplan
+    image = Image(build_image(fp))
+    assert Field(image).images == 1
+    cfg = firmware_config(fp.agv)
+    assert Planner(image, cfg).field.images == 1
+    cfg.charge_images = 0
+    assert Planner(image, cfg).field.images == 0
 
 
 def test_log_r_kernel_at_the_charge_is_zero():
