@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import example, given, strategies as st
 
 from firmware import e2e as E
 from firmware.config import Config
@@ -94,15 +94,16 @@ def test_any_one_or_two_bit_flips_are_rejected_by_the_crc(name, c, data, draw):
 
 
 @given(stream, counter, payload, st.integers(0, 63), st.integers(1, 255))
+@example("0x200", 0, bytes(6), 2, 230)        # a burst across a byte boundary, MSB first
 def test_bursts_of_up_to_8_bits_are_rejected_by_the_crc(name, c, data, start, pattern):
     n, did = STREAMS[name]
     rx = primed(n, did, c)
     bad = sealed(n, did, c + 1, data)
     start %= 8 * n
     for k in range(8):                        # the pattern's bits from start on (a burst <= 8)
-        bit = start + k
-        if pattern >> k & 1 and bit < 8 * n:
-            bad[bit // 8] ^= 1 << (bit % 8)
+        bit = start + k                       # in the CRC's order: each byte MSB first (the
+        if pattern >> k & 1 and bit < 8 * n:  # CRC is not reflected), so that a burst across
+            bad[bit // 8] ^= 0x80 >> (bit % 8)  # a byte boundary stays one burst
     if bad == sealed(n, did, c + 1, data):    # the burst fell off the end: nothing changed
         return
     assert rx.check(bad) == E.WRONG_CRC
