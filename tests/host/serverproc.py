@@ -141,3 +141,11 @@ def served_path(log: str) -> str:
     m = re.search(r"simulated AGV \(pid \d+\) on (\S+),", log)
     assert m, log
     return m.group(1)
+
+
+def wait_for(pred, timeout: float, what: str, poll_s: float = 0.05) -> None:
+    """Poll ``pred`` until it is true; fail with ``what`` after ``timeout`` seconds."""
+    end = time.monotonic() + timeout
+    while not pred():
+        assert time.monotonic() < end, what
+        time.sleep(poll_s)

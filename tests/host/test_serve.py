@@ -21,7 +21,7 @@ from host.floorplan import load_floorplan
 from host.orders import OrderStore
 from host.tables import build_image
 from host.upload import SerialTransport
-from tests.host.serverproc import Server, SimAgv
+from tests.host.serverproc import Server, SimAgv, wait_for
 
 OFFICE = "examples/office.toml"
 
@@ -117,11 +117,7 @@ def dispatcher(store, fp, image, path, line=None):
     return d, hub
 
 
-def wait(pred, timeout, what):
-    end = time.monotonic() + timeout
-    while not pred():
-        assert time.monotonic() < end, what
-        time.sleep(0.05)
+wait = wait_for
 
 
 def test_tables_are_uploaded_when_the_agv_holds_others(tmp_path, office):

@@ -8,7 +8,6 @@ shorter and the stick touches less."""
 
 import itertools
 import math
-import time
 
 from host.dispatch import Dispatcher, EventHub
 from host.floorplan import load_floorplan
@@ -16,17 +15,10 @@ from host.memory import MemoryStore
 from host.orders import OrderStore
 from host.tables import build_image
 from host.upload import SerialTransport
-from tests.host.serverproc import SimAgv
+from tests.host.serverproc import SimAgv, wait_for
 
 SCENARIO = "tests/host/memory-lab.toml"
 THERE, BACK = ("lab", 8.5, 3.2), ("lab", 1.0, 3.0)
-
-
-def _wait(pred, timeout, what):
-    end = time.monotonic() + timeout
-    while not pred():
-        assert time.monotonic() < end, what
-        time.sleep(0.1)
 
 
 def _path(hub, order_id):
@@ -50,10 +42,10 @@ def test_a_trip_repeated_remembers_the_box_and_goes_round_it(tmp_path):
                    reply_timeout_s=0.5, retries=1, memory=memory)
     d.start()
     try:
-        _wait(lambda: all(store.get(i).state in ("done", "failed") for i in ids), 400,
+        wait_for(lambda: all(store.get(i).state in ("done", "failed") for i in ids), 400,
               "three orders finished")
         assert [store.get(i).state for i in ids] == ["done"] * 3
-        _wait(lambda: len([1 for _, k, _e in hub.since(0) if k == "memory"]) == 3, 20,
+        wait_for(lambda: len([1 for _, k, _e in hub.since(0) if k == "memory"]) == 3, 20,
               "three trip reports")
         reports = {e["order_id"]: e for _, k, e in hub.since(0) if k == "memory"}
         first, _, third = (reports[i] for i in ids)
