@@ -124,6 +124,9 @@ class Escape:
         (|.| < 2**15): the obstacle on the left when the descent turns right of it."""
         self.mode = FOLLOW
         self.why = why
+        # the unknown ring (firmware/memory.py) can hold the AGV where it cannot turn to
+        # look: stagnation gives it up, and space no ray has seen counts as free again
+        mem.nv = 0
         self.episodes += 1
         self.sx = x_mm
         self.sy = y_mm

@@ -121,11 +121,6 @@ class Planner:
         self.rev_goal = 0                 # 1: backing away from a goal point beside or behind
         self.fresh = 1                    # 1: no order since set_pose (firmware/memory.py)
         self.stalls = 0                   # stalls detected so far
-        # room rectangle shrunk by the wall tolerance [um]: obstacle points outside are walls
-        self.wx0 = 0
-        self.wy0 = 0
-        self.wx1 = 0
-        self.wy1 = 0
         # the order
         self.room = -1                    # the room the AGV is in (index), -1 unknown
         self.legs = []                    # the doors still to cross, in order (indices)
@@ -282,10 +277,8 @@ class Planner:
         self.field.plain = 0
         self.guard.set_room(self.field.tab)
         tol = self.cfg.wall_tol_mm
-        self.wx0 = (rx + tol) * 1000
-        self.wy0 = (ry + tol) * 1000
-        self.wx1 = (rx + rl - tol) * 1000
-        self.wy1 = (ry + rw - tol) * 1000
+        self.stick.set_walls((rx + tol) * 1000, (ry + tol) * 1000, (rx + rl - tol) * 1000,
+                             (ry + rw - tol) * 1000)
         self.reason = OK
         self.state = P.STATE_DRIVING
         return OK
@@ -363,7 +356,7 @@ class Planner:
     def _off_walls(self, x_um, y_um):
         """True when an obstacle point is not one of the room's known walls (it lies inside
         the room shrunk by wall_tol)."""
-        return x_um > self.wx0 and x_um < self.wx1 and y_um > self.wy0 and y_um < self.wy1
+        return self.stick.off_walls(x_um, y_um)
 
     def _goal_mm(self, x_um, y_um):
         """Distance from the goal point [mm] (< 2**15 within any room of the image)."""

@@ -32,6 +32,12 @@ class Stick:
         self.gx_um = [0] * self.n                      # each echo's obstacle point [um]
         #                                                (valid where range_mm[i] >= 0)
         self.gy_um = [0] * self.n
+        # the room's known walls: obstacle points outside this box (building frame [um])
+        # are the walls; until ``set_walls`` none is known
+        self.wx0 = -(1 << 30)
+        self.wy0 = -(1 << 30)
+        self.wx1 = 1 << 30
+        self.wy1 = 1 << 30
         self.narrow = 0                                # 1: the way ahead is a too-narrow gap
         self.mx_um = 0                                 # the middle of that gap [um]
         self.my_um = 0
@@ -43,10 +49,23 @@ class Stick:
             self.range_mm[i] = -1 if r == IR_NO_ECHO else r * IR_MM_PER_UNIT
         self.fresh = 1
 
+    def set_walls(self, x0_um, y0_um, x1_um, y1_um):
+        """The room's walls: obstacle points outside the box x0..x1, y0..y1 (building
+        frame [um], the room shrunk by the planner's wall tolerance) are wall points."""
+        self.wx0 = x0_um
+        self.wy0 = y0_um
+        self.wx1 = x1_um
+        self.wy1 = y1_um
+
+    def off_walls(self, x_um, y_um):
+        """True when the obstacle point (x, y) [um] is not one of the known walls."""
+        return x_um > self.wx0 and x_um < self.wx1 and y_um > self.wy0 and y_um < self.wy1
+
     def _gap(self):
         """A cane sweep: a reading left and one right of the heading, both within reach, whose
         obstacle points are closer together than gap_mm, mean the opening ahead is too narrow
-        for the body. Sets narrow and the gap's middle (mx, my)."""
+        for the body. Sets narrow and the gap's middle (mx, my). Two points of the known
+        walls make no gap: facing a wall, or a corner, every pair of readings is that close."""
         self.narrow = 0
         n = self.n
         g = self.gap_mm
@@ -60,7 +79,9 @@ class Stick:
                     continue
                 dx = (self.gx_um[i] - self.gx_um[j]) // 1000          # [mm]
                 dy = (self.gy_um[i] - self.gy_um[j]) // 1000
-                if dx < g and dx > -g and dy < g and dy > -g and dx * dx + dy * dy < g * g:
+                if dx < g and dx > -g and dy < g and dy > -g and dx * dx + dy * dy < g * g \
+                        and (self.off_walls(self.gx_um[i], self.gy_um[i])
+                             or self.off_walls(self.gx_um[j], self.gy_um[j])):
                     self.narrow = 1
                     self.mx_um = (self.gx_um[i] + self.gx_um[j]) >> 1
                     self.my_um = (self.gy_um[i] + self.gy_um[j]) >> 1

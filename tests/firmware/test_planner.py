@@ -98,6 +98,7 @@ def test_repeated_back_offs_on_the_spot_are_a_stall_and_the_stick_sweeps():
         _frames(p, 0, face)
         p.step()                                         # too close: back off
         assert p.backing and p.stalls == (1 if k == p.cfg.stall_reflexes - 1 else 0)
+        assert p.mem.nv > 0                              # behind it: the unknown ring
         assert p.field.n == 1                            # the nearest reading: one charge
         if k < p.cfg.stall_reflexes - 1:
             _frames(p, 0, [])                            # clear: the back-off ends
@@ -112,6 +113,9 @@ def test_repeated_back_offs_on_the_spot_are_a_stall_and_the_stick_sweeps():
     # the stall also starts boundary following (firmware/escape.py): the AGV goes round the
     # face instead of at it
     assert p.esc.mode == FOLLOW and p.esc.why == WHY_STALL
+    # and gives up the unknown ring: turns that would bring the fan round to look at it
+    # swing the rear into it (firmware/escape.py _enter)
+    assert p.mem.nv == 0
     _frames(p, 0, face)
     p.step()
     speed, steer, _, _ = _motor(p)
@@ -125,6 +129,42 @@ def test_a_reading_of_a_known_wall_adds_no_charge():
     _frames(p, 0, [None, None, None, 200])
     p.step()
     assert p.field.n == 0
+
+
+def _square_face_mm(d_mm, alphas_bam, radius_mm=250):
+    """Readings [mm] of sensors at alphas (BAM off the heading) from a flat face square to
+    the heading, d_mm ahead of the centre."""
+    out = []
+    for a in alphas_bam:
+        t = a * 2 * math.pi / 65536
+        out.append(round((d_mm - radius_mm * math.cos(t)) / math.cos(t)))
+    return out
+
+
+def test_facing_a_known_wall_no_pair_of_readings_is_a_gap():
+    # 0.45 m from the north wall, facing it: every reading is within reach and the points of
+    # each left/right pair are closer together than gap_mm, but they are the wall
+    p = Planner(IMAGE, Config())
+    p.set_pose(4_000_000, 5_550_000, 16384)
+    p.go_door(0, 0)
+    face = _square_face_mm(450, p.stick.alpha)
+    assert max(face) <= p.cfg.reach_mm
+    _frames(p, 0, face)
+    p.step()
+    assert not p.stick.narrow
+    assert p.field.n == 0                                 # no charge on the wall
+
+
+def test_a_gap_between_an_obstacle_and_a_known_wall_is_still_closed():
+    p = Planner(IMAGE, Config())
+    p.set_pose(4_000_000, 5_550_000, 16384)              # facing the north wall, 0.45 m
+    p.go_door(0, 0)
+    face = _square_face_mm(450, p.stick.alpha)
+    face[2] = 100                                         # -15 deg: something 10 cm off
+    _frames(p, 0, face)
+    p.step()
+    assert p.stick.narrow                                 # between it and the wall
+    assert p.stick.gy_um[2] < p.stick.my_um < 6_000_000
 
 
 def test_stick_points_lie_on_each_sensors_ray():

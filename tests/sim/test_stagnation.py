@@ -71,3 +71,16 @@ def test_shut_in_a_pen_it_stops_and_reports_the_door_unreachable():
     assert o.outcome == "unreachable", o          # it gave up: it did not time out
     assert o.collisions == 0, o
     assert o.time_s < 0.8 * LIMIT_S, o
+
+
+def test_put_down_facing_the_end_of_a_pocket_the_agv_turns_round_and_leaves():
+    # the suite's wall-264: a thin wall 1.4 m out from the west wall, the AGV put down above
+    # it facing the corner, the door behind it. What the fan has not seen is held occupied
+    # (the unknown ring, firmware/memory.py); the pocket is too narrow to turn round in one
+    # go and the turns that bring the fan round swing the rear into that ring: stagnation
+    # gives the ring up. Facing the walls, no reading pair is a gap (firmware/stick.py).
+    o = run([Polygon(((0.0, 4.45), (1.4, 4.45), (1.4, 4.48), (0.0, 4.48)))],
+            start=(0.41, 5.06, -127.0))
+    assert o.reached, o
+    assert o.collisions == 0 and o.min_clearance_m > 0.0, o
+    assert o.time_s < 0.3 * LIMIT_S, o
