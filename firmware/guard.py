@@ -146,16 +146,22 @@ class Guard:
         return self.now_mm
 
     # --- the sweep ----------------------------------------------------------------------
-    def sweep(self, th_bam, steer_bam, speed_mm_s, dist_mm):
+    def sweep(self, th_bam, steer_bam, speed_mm_s, dist_mm, leg=0):
         """Drive (speed, steer) in thought for dist_mm of front-wheel travel (backward when
         speed < 0) from the pose at the memory's centre, heading th -> self.clr, the
-        smallest clearance met after the start [mm]; self.ex_um, ey_um: the end [um]."""
+        smallest clearance met after the start [mm]; self.ex_um, ey_um: the end [um].
+        The wheel starts from its measured angle, or, for a fallback leg (leg 1) that
+        will wait for it (``_settle``), from the leg's own: judged from the wheel on its
+        way there, the leg and another would each look safer by turns, and the wheel
+        would swing between them with the AGV standing still."""
         v = speed_mm_s if speed_mm_s > 0 else -speed_mm_s
         if v < self.min_speed:
             v = self.min_speed
         ds = _DS_MM * 1000 if speed_mm_s >= 0 else -_DS_MM * 1000      # [um]
         dmax = (self.rate * _DS_MM) // v                    # steering change per sample
         d = self.steer_now
+        if leg and (steer_bam - d > _SETTLE_BAM or d - steer_bam > _SETTLE_BAM):
+            d = steer_bam
         th = th_bam
         x = 0                                               # centre, relative [um]
         y = 0
@@ -228,7 +234,7 @@ class Guard:
         if self.commit_mm > 0:
             # carry on with the last fallback (a leg of a K-turn) while it is safe
             sp = self.commit_speed
-            if self.safe(self.sweep(th_bam, self.commit_steer, sp, self.horizon_mm(sp))):
+            if self.safe(self.sweep(th_bam, self.commit_steer, sp, self.horizon_mm(sp), 1)):
                 self.speed = sp
                 self.steer = self.commit_steer
                 self._settle()
@@ -275,7 +281,7 @@ class Guard:
             while k <= _STEPS:
                 st = k * step
                 turn = k * sense if sp > 0 else -k * sense
-                if turn >= 0 and self.safe(self.sweep(th_bam, st, sp, h)):
+                if turn >= 0 and self.safe(self.sweep(th_bam, st, sp, h, 1)):
                     if sense == 0:
                         e = wrap(want_bam - self.eth)       # the error left
                         if e < 0:
