@@ -102,8 +102,9 @@ class Config:
         self.steer_gain_q8 = 256        # steering angle per heading error, Q8 (1.0)
         # obstacle memory across trips (firmware/recall.py, docs/memory.md): points per room
         # the host can ship (MEMORY) and points learned per room per trip; a remembered point
-        # is confirmed by an echo within recall_confirm_mm (gap_mm / 2 + that for the middle
-        # of a narrow gap) and refuted by recall_refutes steps in which a ray passing within
+        # is confirmed by an echo within recall_confirm_mm (the middle of a narrow gap: by
+        # two echoes, one each side, within gap_mm / 2 + that, or one within that) and
+        # refuted by recall_refutes steps in which a ray passing within
         # recall_lateral_mm of it reads at least recall_beyond_mm beyond it (no echo: nothing
         # within range_max_mm from the rim)
         self.recall_points = 16

@@ -349,6 +349,10 @@ def run(args: Any, say: Any = print) -> int:
     if args.action == "show":
         say(describe(store))
         return 0
+    if args.room is not None and args.room not in store.rooms:
+        known = ", ".join(sorted(store.rooms)) or "none yet"
+        raise InputError(str(path), "rooms", f"no room {args.room!r} in the memory (rooms "
+                         f"visited: {known}); nothing forgotten")
     n = store.forget(args.room)
     store.save()
     say(f"forgot {n} points" + (f" of {args.room}" if args.room else ""))

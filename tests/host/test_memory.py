@@ -172,3 +172,7 @@ def test_bengala_memory_show_and_forget(tmp_path, capsys):
     assert "forgot 1 points of lab" in capsys.readouterr().out
     assert MemoryStore.open(tmp_path / "memory.json").shipment() == {"hall": ((500, 800, 0),)}
     assert bengala(["memory", "show", str(tmp_path / "nothing")]) == 2
+    # a room the memory has never seen (a typo): refused, nothing forgotten
+    assert bengala(["memory", "forget", str(tmp_path), "--room", "hal"]) == 2
+    assert "no room 'hal'" in capsys.readouterr().err
+    assert MemoryStore.open(tmp_path / "memory.json").shipment() == {"hall": ((500, 800, 0),)}
