@@ -99,6 +99,8 @@ class Escape:
         self.target = 0                            # lv to reach to leave
         self.on_wall = 0                           # FOLLOW: the boundary followed is a wall
         self.turned = 0                            # FOLLOW: the side was reversed at a wall
+        self.nx = 0                                # _nearest: from that point to the centre
+        self.ny = 0                                # [mm]
         self.hx = 16384                            # heading's unit vector, Q14
         self.hy = 0
         self.lx = 0                                # last position [mm]
@@ -139,15 +141,9 @@ class Escape:
         self.best = _NONE
         top = self.peak if self.peak > self.mark else self.mark
         self.target = top + self.delta
-        best = -1
-        nx = 0
-        ny = 0
-        for k in range(mem.nq):
-            d = absmax(mem.qx[k], mem.qy[k])
-            if best < 0 or d < best:
-                best = d
-                nx = -mem.qx[k]                    # from the point to the centre [mm]
-                ny = -mem.qy[k]
+        self._nearest(mem)
+        nx = self.nx
+        ny = self.ny
         s = nshift(absmax(gx, gy), 11)
         gx >>= s
         gy >>= s
@@ -223,21 +219,27 @@ class Escape:
             self.target = self.best - (self.delta >> 1)
         return FOLLOW
 
+    def _nearest(self, mem):
+        """The close list's nearest point (box distance) -> (nx, ny), from it to the centre
+        [mm] (0, 0 when the list is empty). :return: its box distance [mm], -1 for none"""
+        best = -1
+        self.nx = 0
+        self.ny = 0
+        for k in range(mem.nq):
+            d = absmax(mem.qx[k], mem.qy[k])
+            if best < 0 or d < best:
+                best = d
+                self.nx = -mem.qx[k]
+                self.ny = -mem.qy[k]
+        return best
+
     def _free(self, guard, th_bam, want_bam, gx, gy, mem):
         """The descent is free here: it leads away from the nearest point, and the control
         law's command toward it sweeps clear by the guard margin."""
-        best = -1
-        nx = 0
-        ny = 0
-        for k in range(mem.nq):
-            dd = absmax(mem.qx[k], mem.qy[k])
-            if best < 0 or dd < best:
-                best = dd
-                nx = -mem.qx[k]
-                ny = -mem.qy[k]
+        best = self._nearest(mem)
         if best >= 0 and best < guard.R + 2 * self.follow_mm:
             s = nshift(absmax(gx, gy), 11)
-            if nx * (gx >> s) + ny * (gy >> s) < 0:
+            if self.nx * (gx >> s) + self.ny * (gy >> s) < 0:
                 return False
         e = wrap(want_bam - th_bam)
         s = (e * self.gain_q8) >> 8
