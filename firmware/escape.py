@@ -168,7 +168,9 @@ class Escape:
         if self.mode == GO:
             if lv > self.peak:
                 self.peak = lv
-            if lv >= self.mark + self.step or self.mark == _NONE:
+            if lv >= self.mark + self.step or (self.mark == _NONE and lv != _NONE):
+                # (v = 0 at the AGV, on the edge of the configuration space, is no progress:
+                # it must not re-arm the watchdog step after step)
                 self.mark = lv
                 self.since_mm = 0
                 self.since_steps = 0
