@@ -353,11 +353,6 @@ class Planner:
             a = u
         return n <= tol and a >= t.door_lo - tol and a <= t.door_hi + tol
 
-    def _off_walls(self, x_um, y_um):
-        """True when an obstacle point is not one of the room's known walls (it lies inside
-        the room shrunk by wall_tol)."""
-        return self.stick.off_walls(x_um, y_um)
-
     def _goal_mm(self, x_um, y_um):
         """Distance from the goal point [mm] (< 2**15 within any room of the image)."""
         dx = (x_um - self.goal_x_um) // 1000
@@ -438,7 +433,7 @@ class Planner:
             r = st.range_mm[i]
             if r < 0 or r > st.reach_mm:
                 continue
-            if self._off_walls(st.gx_um[i], st.gy_um[i]):
+            if st.off[i]:
                 added += self.field.add_charge(st.gx_um[i], st.gy_um[i], x_um, y_um, 1)
         return added
 
@@ -464,7 +459,7 @@ class Planner:
         mem.gather(xm, ym)
         for i in range(st.n):
             r = st.range_mm[i]
-            if r >= 0 and r <= reach and self._off_walls(st.gx_um[i], st.gy_um[i]):
+            if r >= 0 and r <= reach and st.off[i]:
                 px = st.gx_um[i] // 1000
                 py = st.gy_um[i] // 1000
                 if r <= near:
@@ -506,7 +501,7 @@ class Planner:
                 if st.narrow:
                     # too narrow to pass: close the gap in the field, a charge in its middle
                     self.charges_added += self.field.add_charge(st.mx_um, st.my_um, x, y)
-                if st.hit and self._off_walls(st.px_um, st.py_um):
+                if st.hit and st.hit_off:
                     self.charges_added += self.field.add_charge(st.px_um, st.py_um, x, y)
             if self.stuck:
                 self.stuck = 0

@@ -34,10 +34,12 @@ class Stick:
         self.gy_um = [0] * self.n
         # the room's known walls: obstacle points outside this box (building frame [um])
         # are the walls; until ``set_walls`` none is known
-        self.wx0 = -(1 << 30)
-        self.wy0 = -(1 << 30)
-        self.wx1 = 1 << 30
-        self.wy1 = 1 << 30
+        self.wx0 = -0x3FFFFFFF                         # (small ints under MicroPython)
+        self.wy0 = -0x3FFFFFFF
+        self.wx1 = 0x3FFFFFFF
+        self.wy1 = 0x3FFFFFFF
+        self.off = [0] * self.n                        # 1: echo i's point is off the walls
+        self.hit_off = 0                               # 1: so is the nearest, (px, py)
         self.narrow = 0                                # 1: the way ahead is a too-narrow gap
         self.mx_um = 0                                 # the middle of that gap [um]
         self.my_um = 0
@@ -80,15 +82,15 @@ class Stick:
                 dx = (self.gx_um[i] - self.gx_um[j]) // 1000          # [mm]
                 dy = (self.gy_um[i] - self.gy_um[j]) // 1000
                 if dx < g and dx > -g and dy < g and dy > -g and dx * dx + dy * dy < g * g \
-                        and (self.off_walls(self.gx_um[i], self.gy_um[i])
-                             or self.off_walls(self.gx_um[j], self.gy_um[j])):
+                        and (self.off[i] or self.off[j]):
                     self.narrow = 1
                     self.mx_um = (self.gx_um[i] + self.gx_um[j]) >> 1
                     self.my_um = (self.gy_um[i] + self.gy_um[j]) >> 1
                     return
 
     def sense(self, x_um, y_um, heading_bam):
-        """The readings' obstacle points, the nearest one, the front cone, the gap test."""
+        """The readings' obstacle points (and which are off the known walls), the nearest
+        one, the front cone, the gap test."""
         best = -1
         bi = 0
         front = -1
@@ -107,6 +109,7 @@ class Stick:
             a += heading_bam
             self.gx_um[i] = x_um + ((d * cos_q14(a)) >> 14) * 1000
             self.gy_um[i] = y_um + ((d * sin_q14(a)) >> 14) * 1000
+            self.off[i] = 1 if self.off_walls(self.gx_um[i], self.gy_um[i]) else 0
         self.front_mm = front
         self.nearest_mm = best
         self._gap()
@@ -115,4 +118,5 @@ class Stick:
             self.px_um = self.gx_um[bi]
             self.py_um = self.gy_um[bi]
             self.hit = 1
+            self.hit_off = self.off[bi]
         self.fresh = 0
