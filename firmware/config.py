@@ -65,6 +65,15 @@ class Config:
         #                                 finds it free [mm]; 0: off
         self.unknown_from_bam = 20025   # ... beyond this angle from the heading [BAM] (110 deg:
         #                                 turning, the rear swings out; the flanks were seen)
+        self.seen_cell_mm = 50          # what no ray has seen stays occupied all the order
+        #                                 long (firmware/seen.py): a grid of this cell side
+        #                                 [mm] over the room; 0: only the ring above
+        self.seen_bytes = 8192          # the grid's bit array [bytes] (cells double in
+        #                                 size until the room fits)
+        self.seen_look_mm = 300         # unseen cells are looked for this far from the rim [mm]
+        self.seen_near_mm = 700         # ... on the flanks (within unknown_from_bam of the
+        #                                 heading) only with a remembered point this near
+        #                                 (box) [mm]
         # the guard (firmware/guard.py): a command whose predicted sweep of the body comes
         # closer than guard_margin_mm to a remembered point or a wall is replaced
         self.guard = 1                  # 0: off

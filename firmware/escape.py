@@ -129,6 +129,7 @@ class Escape:
         # the unknown ring (firmware/memory.py) can hold the AGV where it cannot turn to
         # look: stagnation gives it up, and space no ray has seen counts as free again
         mem.nv = 0
+        mem.unknown = 0
         self.episodes += 1
         self.sx = x_mm
         self.sy = y_mm
@@ -247,7 +248,7 @@ class Escape:
         s = (e * self.gain_q8) >> 8
         ms = guard.max_steer
         s = ms if s > ms else (-ms if s < -ms else s)
-        guard.clearance_now()
+        guard.clearance_now(th_bam)
         return guard.sweep(th_bam, s, self.follow_speed, self.look_mm) >= guard.margin
 
     def _side_ok(self, qx, qy):

@@ -111,12 +111,16 @@ class Guard:
             c = d
         return c
 
-    def _points(self, sx, sy, lim):
+    def _points(self, sx, sy, lim, hx, hy):
         """Squared distance [mm^2] from (sx, sy) (relative to the close list's centre, [mm])
-        to the nearest close point within lim (box), or lim**2."""
+        to the nearest close point within lim (box), or lim**2. A virtual point (unseen
+        space) inside the fan of a body heading (hx, hy) (unit, Q14) there does not count:
+        the stick looks at it before the body gets there."""
         m = self.mem
         qx = m.qx
         qy = m.qy
+        v0 = m.v0
+        v1 = m.v1
         best = lim * lim
         for k in range(m.nq):
             dx = qx[k] - sx
@@ -127,22 +131,28 @@ class Guard:
                 continue
             d = dx * dx + dy * dy
             if d < best:
+                if k >= v0 and k < v1:
+                    f = dx * hx + dy * hy                      # along the heading [mm Q14]
+                    t = dy * hx - dx * hy                      # across
+                    if f > 0 and t < f and -t < f:
+                        continue
                 best = d
         return best
 
-    def clearance_at(self, sx, sy):
+    def clearance_at(self, sx, sy, th_bam):
         """Clearance [mm] of the rim with the centre at (sx, sy) relative to the memory's
-        centre [mm]: against the close points and, unless walls is 0, the walls."""
+        centre [mm], heading th: against the close points and, unless walls is 0, the
+        walls."""
         lim = self.R + _FAR
-        c = isqrt(self._points(sx, sy, lim)) - self.R
+        c = isqrt(self._points(sx, sy, lim, cos_q14(th_bam), sin_q14(th_bam))) - self.R
         if self.walls:
             w = self._wall(self.mem.cx + sx, self.mem.cy + sy)
             if w < c:
                 c = w
         return c
 
-    def clearance_now(self):
-        self.now_mm = self.clearance_at(0, 0)
+    def clearance_now(self, th_bam):
+        self.now_mm = self.clearance_at(0, 0, th_bam)
         return self.now_mm
 
     # --- the sweep ----------------------------------------------------------------------
@@ -186,7 +196,7 @@ class Guard:
             x += (off * (cos_q14(th1) - cos_q14(th)) * 1000) >> 14
             y += (off * (sin_q14(th1) - sin_q14(th)) * 1000) >> 14
             th = th1
-            c = self.clearance_at(x // 1000, y // 1000)
+            c = self.clearance_at(x // 1000, y // 1000, th)
             if c < best:
                 best = c
         self.clr = best
@@ -211,7 +221,7 @@ class Guard:
 
         :return: 1 when the command was kept
         """
-        self.clearance_now()
+        self.clearance_now(th_bam)
         if self.commit_mm > 0:
             self.fallback(th_bam, want_bam)     # a K-turn leg under way: finish it first
             return 0
@@ -319,7 +329,7 @@ class Guard:
 
         :return: 1 when a steering kept half of follow_mm
         """
-        self.clearance_now()
+        self.clearance_now(th_bam)
         if self.commit_mm > 0:
             self.fallback(th_bam, want_bam)     # a K-turn leg under way: finish it first
             return 0

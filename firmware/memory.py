@@ -51,6 +51,8 @@ class Memory:
         self.vx = [0] * _VIRTUAL      # virtual points, building frame [mm]
         self.vy = [0] * _VIRTUAL
         self.nv = 0
+        self.unknown = 0              # 1: the planner renews the virtual points from its
+        #                               grid of seen space each step (firmware/seen.py)
         self.v0 = 0
         self.v1 = 0
 

@@ -48,6 +48,7 @@ from firmware.guard import Guard
 from firmware.memory import Memory
 from firmware.fixmath import absmax, atan2_bam, cos_q14, isqrt, nshift, sin_q14, wrap
 from firmware.recall import Recall
+from firmware.seen import Seen
 from firmware.stick import Stick
 from shared import protocol as P
 from shared.doorgraph import route as find_route
@@ -84,6 +85,7 @@ class Planner:
                            cfg.charge_images)
         self.stick = Stick(cfg)
         self.mem = Memory(cfg.memory_points, 160, cfg.memory_spacing_mm, 1200)
+        self.seen = Seen(cfg.seen_bytes, cfg.seen_cell_mm) if cfg.seen_cell_mm > 0 else None
         self.guard = Guard(cfg, self.mem)
         self.esc = Escape(cfg)
         self.recall = Recall(len(image.rooms), cfg)     # obstacle memory across trips
@@ -187,7 +189,9 @@ class Planner:
         m = self.mem
         m.clear()
         c = self.cfg
-        if c.unknown_ring_mm > 0:
+        if self.seen is not None:
+            self.seen.room = -1                 # a new grid when the leg begins
+        elif c.unknown_ring_mm > 0:
             o = self.odo
             m.ring(o.x_um // 1000, o.y_um // 1000, o.heading(), c.radius_mm + c.unknown_ring_mm,
                    c.unknown_from_bam)
@@ -276,12 +280,32 @@ class Planner:
         self.esc.reset()
         self.field.plain = 0
         self.guard.set_room(self.field.tab)
+        self._seen_room(rx, ry, rl, rw)
         tol = self.cfg.wall_tol_mm
         self.stick.set_walls((rx + tol) * 1000, (ry + tol) * 1000, (rx + rl - tol) * 1000,
                              (ry + rw - tol) * 1000)
         self.reason = OK
         self.state = P.STATE_DRIVING
         return OK
+
+    def _seen_room(self, rx, ry, rl, rw):
+        """A room the grid of seen space is not of: a new grid, what the AGV was put down
+        (or came) in taken for free: within unknown_ring_mm of the rim, and the flanks out
+        to seen_look_mm beyond that (unknown_from_bam either side of the heading: turning,
+        the flanks swing out first; the body cannot turn to look without)."""
+        sn = self.seen
+        if sn is None or sn.room == self.room:
+            return
+        c = self.cfg
+        sn.set_room(self.room, rx, ry, rl, rw)
+        o = self.odo
+        x = o.x_um // 1000
+        y = o.y_um // 1000
+        r = c.radius_mm + c.unknown_ring_mm
+        sn.disk(x, y, r)
+        th = o.heading()
+        sn.disk(x, y, r + c.seen_look_mm, cos_q14(th), sin_q14(th), cos_q14(c.unknown_from_bam))
+        self.mem.unknown = 1
 
     def _door_blocked(self):
         """The stick found the next door obstructed: search again without it."""
@@ -447,7 +471,23 @@ class Planner:
         R = c.radius_mm
         xm = x // 1000
         ym = y // 1000
-        if mem.nv:
+        sn = self.seen
+        if sn is not None and mem.unknown:
+            for i in range(st.n):
+                a = th + st.alpha[i]
+                ux = cos_q14(a)
+                uy = sin_q14(a)
+                r = st.range_mm[i]
+                free = c.range_max_mm if r < 0 else r - (sn.cell >> 1)
+                if free > 0:
+                    sn.ray(xm + ((R * ux) >> 14), ym + ((R * uy) >> 14), ux, uy, free)
+            # the flanks' unseen space counts near a remembered point (going round an
+            # obstacle, the flank turns into what the fan never saw), the rear's always
+            cmax = 16384 if self._near_point(xm, ym, c.seen_near_mm) else \
+                cos_q14(c.unknown_from_bam)
+            mem.nv = sn.frontier(xm, ym, R, c.seen_look_mm, cos_q14(th), sin_q14(th), cmax,
+                                 mem.vx, mem.vy)
+        elif mem.nv:
             for i in range(st.n):
                 a = th + st.alpha[i]
                 ux = cos_q14(a)
@@ -468,6 +508,19 @@ class Planner:
                     px = xm + (px - xm) * R // (R + r)
                     py = ym + (py - ym) * R // (R + r)
                 mem.add(px, py)
+
+    def _near_point(self, x_mm, y_mm, d_mm):
+        """1 when a remembered point of the last close list lies within d_mm (box) of
+        (x, y) [mm]."""
+        m = self.mem
+        ex = x_mm - m.cx
+        ey = y_mm - m.cy
+        for k in range(m.v0):
+            dx = m.qx[k] - ex
+            dy = m.qy[k] - ey
+            if dx < d_mm and dx > -d_mm and dy < d_mm and dy > -d_mm:
+                return 1
+        return 0
 
     def _navigate(self, x, y, th):
         """Sense, follow the field, steer: the step's work while not held.
@@ -564,7 +617,7 @@ class Planner:
             elif self.backing:
                 self.ctl.back(self.cfg.back_speed_mm_s)
                 if self.cfg.guard:
-                    g.clearance_now()
+                    g.clearance_now(th)
                     g.back(th)
                     self.ctl.speed_mm_s = g.speed
             else:

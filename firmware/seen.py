@@ -1,0 +1,146 @@
+"""Which space of the room the AGV has seen: a bit per cell, set where a ray of the stick
+found nothing, or where the body has been.
+
+The stick sees only its +-45 deg fan, and the guard (firmware/guard.py) checks a command
+only against the points the fan touched. Going round an obstacle with it 50-90 deg off the
+heading, the part the body's flank turns into may never have been inside the fan: the
+guard knows no point there and the body touches it. Unknown is occupied: once per step
+``frontier`` looks along ``_DIRS`` directions from the centre for the first cell nobody has
+seen, within ``look_mm`` of the rim, and hands those points to the obstacle memory as its
+virtual points (firmware/memory.py), which the guard and the boundary following hold like
+remembered ones.
+
+The grid covers the room's rectangle (building frame); cells are ``cell_mm`` square, the
+size doubled until the room fits the bit array. Outside the rectangle all is "seen": the
+walls are known and the guard keeps clear of them by itself.
+
+Units: positions [mm] (Q0), directions as unit vectors Q14. Nothing allocates after
+``__init__``.
+"""
+
+from firmware.fixmath import cos_q14, isqrt, sin_q14
+
+try:
+    from micropython import const
+except ImportError:
+    def const(x):
+        return x
+
+_DIRS = const(32)              # directions the frontier is looked for in (11.25 deg apart)
+
+
+class Seen:
+    """:param nbytes: the bit array [bytes] (8 cells each); :param cell_mm: the smallest
+    cell side [mm]"""
+
+    def __init__(self, nbytes=8192, cell_mm=50):
+        self.bits = bytearray(nbytes)
+        self.cap = nbytes * 8          # cells
+        self.cell0 = cell_mm
+        self.cell = cell_mm            # this room's cell side [mm]
+        self.x0 = 0                    # the grid's corner, building frame [mm]
+        self.y0 = 0
+        self.nx = 0                    # cells across (x) and along (y)
+        self.ny = 0
+        self.room = -1                 # the room the grid is of (index), -1 none
+        self.ux = [0] * _DIRS          # the frontier's directions, Q14
+        self.uy = [0] * _DIRS
+        for k in range(_DIRS):
+            a = (k * 65536) // _DIRS
+            self.ux[k] = cos_q14(a)
+            self.uy[k] = sin_q14(a)
+
+    def set_room(self, room, x_mm, y_mm, l_mm, w_mm):
+        """A new, unseen grid over the rectangle (x, y) + (l, w) [mm] of room (index)."""
+        c = self.cell0
+        while ((l_mm + c - 1) // c) * ((w_mm + c - 1) // c) > self.cap:
+            c *= 2
+        self.cell = c
+        self.x0 = x_mm
+        self.y0 = y_mm
+        self.nx = (l_mm + c - 1) // c
+        self.ny = (w_mm + c - 1) // c
+        self.room = room
+        b = self.bits
+        for i in range((self.nx * self.ny + 7) >> 3):
+            b[i] = 0
+
+    def mark(self, x_mm, y_mm):
+        """The cell holding (x, y) [mm] is seen."""
+        i = (x_mm - self.x0) // self.cell
+        j = (y_mm - self.y0) // self.cell
+        if i >= 0 and i < self.nx and j >= 0 and j < self.ny:
+            k = j * self.nx + i
+            self.bits[k >> 3] |= 1 << (k & 7)
+
+    def seen(self, x_mm, y_mm):
+        """1 when the cell holding (x, y) [mm] is seen, or lies outside the grid."""
+        i = (x_mm - self.x0) // self.cell
+        j = (y_mm - self.y0) // self.cell
+        if i < 0 or i >= self.nx or j < 0 or j >= self.ny:
+            return 1
+        k = j * self.nx + i
+        return (self.bits[k >> 3] >> (k & 7)) & 1
+
+    def ray(self, ox_mm, oy_mm, ux_q14, uy_q14, free_mm):
+        """A ray from (ox, oy) [mm] along (ux, uy) (Q14) found nothing for free_mm: every
+        cell it crosses is seen (sampled each half cell)."""
+        h = self.cell >> 1
+        d = 0
+        while d <= free_mm:
+            self.mark(ox_mm + ((d * ux_q14) >> 14), oy_mm + ((d * uy_q14) >> 14))
+            d += h
+
+    def disk(self, x_mm, y_mm, r_mm, hx_q14=0, hy_q14=0, cmin_q14=-16384):
+        """Every cell whose centre lies within r_mm of (x, y) [mm] and, seen from there,
+        within the angle whose cosine is cmin (Q14) of the direction (hx, hy) (unit, Q14)
+        is seen: what is taken for free round the AGV when it begins in a room (the
+        defaults: all round)."""
+        c = self.cell
+        i0 = (x_mm - r_mm - self.x0) // c
+        i1 = (x_mm + r_mm - self.x0) // c
+        j0 = (y_mm - r_mm - self.y0) // c
+        j1 = (y_mm + r_mm - self.y0) // c
+        rr = r_mm * r_mm
+        for j in range(j0, j1 + 1):
+            dy = self.y0 + j * c + (c >> 1) - y_mm
+            for i in range(i0, i1 + 1):
+                dx = self.x0 + i * c + (c >> 1) - x_mm
+                d = dx * dx + dy * dy
+                if d <= rr and (cmin_q14 <= -16384
+                                or dx * hx_q14 + dy * hy_q14 >= cmin_q14 * isqrt(d)):
+                    self.mark(self.x0 + i * c, self.y0 + j * c)
+
+    def frontier(self, x_mm, y_mm, body_mm, look_mm, hx, hy, cmax_q14, vx, vy):
+        """Along each of _DIRS directions from the centre (x, y) [mm]: the cells of the
+        body's rim (the last cell inside body_mm) become seen (the body is there: its
+        inside was rim, or the disk an order began with, before); from the rim out to
+        body_mm + look_mm, the first point in an unseen cell goes into vx, vy [mm,
+        building frame]; looked for only in directions whose cosine with the heading
+        (hx, hy) (unit, Q14) is below cmax (Q14; 16384 and above: all round).
+
+        :return: the points written (<= _DIRS)
+        """
+        h = self.cell >> 1
+        n = 0
+        for k in range(_DIRS):
+            ux = self.ux[k]
+            uy = self.uy[k]
+            if cmax_q14 < 16384 and (ux * hx + uy * hy) >> 14 >= cmax_q14:
+                continue
+            d = body_mm - self.cell
+            while d < body_mm:
+                self.mark(x_mm + ((d * ux) >> 14), y_mm + ((d * uy) >> 14))
+                d += h
+            d = body_mm
+            end = body_mm + look_mm
+            while d <= end:
+                px = x_mm + ((d * ux) >> 14)
+                py = y_mm + ((d * uy) >> 14)
+                if not self.seen(px, py):
+                    vx[n] = px
+                    vy[n] = py
+                    n += 1
+                    break
+                d += h
+        return n
