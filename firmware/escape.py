@@ -129,6 +129,7 @@ class Escape:
         # the unknown ring (firmware/memory.py) can hold the AGV where it cannot turn to
         # look: stagnation gives it up, and space no ray has seen counts as free again
         mem.nv = 0
+        mem.nf = 0
         mem.unknown = 0
         self.episodes += 1
         self.sx = x_mm

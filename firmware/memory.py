@@ -51,8 +51,10 @@ class Memory:
         self.vx = [0] * _VIRTUAL      # virtual points, building frame [mm]
         self.vy = [0] * _VIRTUAL
         self.nv = 0
-        self.unknown = 0              # 1: the planner renews the virtual points from its
-        #                               grid of seen space each step (firmware/seen.py)
+        self.fx = [0] * _VIRTUAL      # more virtual points: the frontier of unseen space
+        self.fy = [0] * _VIRTUAL      # (firmware/seen.py), renewed by the planner each step
+        self.nf = 0
+        self.unknown = 0              # 1: the planner keeps the frontier
         self.v0 = 0
         self.v1 = 0
 
@@ -61,6 +63,7 @@ class Memory:
         self.head = 0
         self.nq = 0
         self.nv = 0
+        self.nf = 0
 
     def ring(self, x_mm, y_mm, th_bam, r_mm, half_fan_bam):
         """Virtual points round (x, y) [mm] at r_mm, outside the fan heading th +-
@@ -123,6 +126,13 @@ class Memory:
         for i in range(self.nv):
             dx = self.vx[i] - x_mm
             dy = self.vy[i] - y_mm
+            if dx < lim and dx > -lim and dy < lim and dy > -lim and k < cap:
+                qx[k] = dx
+                qy[k] = dy
+                k += 1
+        for i in range(self.nf):
+            dx = self.fx[i] - x_mm
+            dy = self.fy[i] - y_mm
             if dx < lim and dx > -lim and dy < lim and dy > -lim and k < cap:
                 qx[k] = dx
                 qy[k] = dy

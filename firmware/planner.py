@@ -191,7 +191,7 @@ class Planner:
         c = self.cfg
         if self.seen is not None:
             self.seen.room = -1                 # a new grid when the leg begins
-        elif c.unknown_ring_mm > 0:
+        if c.unknown_ring_mm > 0:
             o = self.odo
             m.ring(o.x_um // 1000, o.y_um // 1000, o.heading(), c.radius_mm + c.unknown_ring_mm,
                    c.unknown_from_bam)
@@ -301,10 +301,11 @@ class Planner:
         o = self.odo
         x = o.x_um // 1000
         y = o.y_um // 1000
-        r = c.radius_mm + c.unknown_ring_mm
-        sn.disk(x, y, r)
-        th = o.heading()
-        sn.disk(x, y, r + c.seen_look_mm, cos_q14(th), sin_q14(th), cos_q14(c.unknown_from_bam))
+        sn.disk(x, y, c.radius_mm + c.unknown_ring_mm)
+        if c.seen_flank:
+            th = o.heading()
+            sn.disk(x, y, c.radius_mm + c.unknown_ring_mm + c.seen_look_mm, cos_q14(th),
+                    sin_q14(th), cos_q14(c.unknown_from_bam))
         self.mem.unknown = 1
 
     def _door_blocked(self):
@@ -472,7 +473,7 @@ class Planner:
         xm = x // 1000
         ym = y // 1000
         sn = self.seen
-        if sn is not None and mem.unknown:
+        if sn is not None:
             for i in range(st.n):
                 a = th + st.alpha[i]
                 ux = cos_q14(a)
@@ -481,13 +482,13 @@ class Planner:
                 free = c.range_max_mm if r < 0 else r - (sn.cell >> 1)
                 if free > 0:
                     sn.ray(xm + ((R * ux) >> 14), ym + ((R * uy) >> 14), ux, uy, free)
-            # the flanks' unseen space counts near a remembered point (going round an
-            # obstacle, the flank turns into what the fan never saw), the rear's always
-            cmax = 16384 if self._near_point(xm, ym, c.seen_near_mm) else \
-                cos_q14(c.unknown_from_bam)
-            mem.nv = sn.frontier(xm, ym, R, c.seen_look_mm, cos_q14(th), sin_q14(th), cmax,
-                                 mem.vx, mem.vy)
-        elif mem.nv:
+            # unseen space counts near a remembered point: going round an obstacle, the
+            # flank turns into what the fan never saw (in the open the ring does)
+            mem.nf = 0
+            if mem.unknown and self._near_point(xm, ym, c.seen_near_mm):
+                mem.nf = sn.frontier(xm, ym, R, c.seen_look_mm, cos_q14(th), sin_q14(th),
+                                     c.seen_cmax_q14, mem.fx, mem.fy)
+        if mem.nv:
             for i in range(st.n):
                 a = th + st.alpha[i]
                 ux = cos_q14(a)
