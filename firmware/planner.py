@@ -122,6 +122,8 @@ class Planner:
         self.stuck = 0                    # 1: a stall was detected, sweep in the next step
         self.rev_goal = 0                 # 1: backing away from a goal point beside or behind
         self.fresh = 1                    # 1: no order since set_pose (firmware/memory.py)
+        self.seen_x = 0                   # where the grid of seen space was begun [mm]
+        self.seen_y = 0
         self.stalls = 0                   # stalls detected so far
         # the order
         self.room = -1                    # the room the AGV is in (index), -1 unknown
@@ -302,6 +304,8 @@ class Planner:
         x = o.x_um // 1000
         y = o.y_um // 1000
         sn.disk(x, y, c.radius_mm + c.unknown_ring_mm)
+        self.seen_x = x
+        self.seen_y = y
         if c.seen_flank:
             th = o.heading()
             sn.disk(x, y, c.radius_mm + c.unknown_ring_mm + c.seen_look_mm, cos_q14(th),
@@ -484,8 +488,10 @@ class Planner:
                     sn.ray(xm + ((R * ux) >> 14), ym + ((R * uy) >> 14), ux, uy, free)
             # unseen space counts near a remembered point: going round an obstacle, the
             # flank turns into what the fan never saw (in the open the ring does)
+            sn.body(xm, ym, R)
             mem.nf = 0
-            if mem.unknown and self._near_point(xm, ym, c.seen_near_mm):
+            if mem.unknown and absmax(xm - self.seen_x, ym - self.seen_y) >= c.seen_after_mm \
+                    and self._near_point(xm, ym, c.seen_near_mm):
                 mem.nf = sn.frontier(xm, ym, R, c.seen_look_mm, cos_q14(th), sin_q14(th),
                                      c.seen_cmax_q14, mem.fx, mem.fy)
         if mem.nv:

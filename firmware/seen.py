@@ -111,13 +111,26 @@ class Seen:
                                 or dx * hx_q14 + dy * hy_q14 >= cmin_q14 * isqrt(d)):
                     self.mark(self.x0 + i * c, self.y0 + j * c)
 
+    def body(self, x_mm, y_mm, body_mm):
+        """The body, centre (x, y) [mm], radius body_mm, is there: the cells of its rim
+        (the last cell inside) become seen, along each of _DIRS directions (its inside
+        was rim, or the disk a room began with, before)."""
+        h = self.cell >> 1
+        for k in range(_DIRS):
+            ux = self.ux[k]
+            uy = self.uy[k]
+            d = body_mm - self.cell
+            while d < body_mm:
+                self.mark(x_mm + ((d * ux) >> 14), y_mm + ((d * uy) >> 14))
+                d += h
+
     def frontier(self, x_mm, y_mm, body_mm, look_mm, hx, hy, cmax_q14, vx, vy):
-        """Along each of _DIRS directions from the centre (x, y) [mm]: the cells of the
-        body's rim (the last cell inside body_mm) become seen (the body is there: its
-        inside was rim, or the disk an order began with, before); from the rim out to
-        body_mm + look_mm, the first point in an unseen cell goes into vx, vy [mm,
-        building frame]; looked for only in directions whose cosine with the heading
-        (hx, hy) (unit, Q14) is below cmax (Q14; 16384 and above: all round).
+        """Along each of _DIRS directions from the centre (x, y) [mm], from a cell
+        beyond the rim (body_mm: the rim's own cells are the body's, half seen, and the
+        guard keeps a margin) out to body_mm + look_mm, the first point in an unseen cell
+        goes into
+        vx, vy [mm, building frame]; looked for only in directions whose cosine with the
+        heading (hx, hy) (unit, Q14) is below cmax (Q14; 16384 and above: all round).
 
         :return: the points written (<= _DIRS)
         """
@@ -128,11 +141,7 @@ class Seen:
             uy = self.uy[k]
             if cmax_q14 < 16384 and (ux * hx + uy * hy) >> 14 >= cmax_q14:
                 continue
-            d = body_mm - self.cell
-            while d < body_mm:
-                self.mark(x_mm + ((d * ux) >> 14), y_mm + ((d * uy) >> 14))
-                d += h
-            d = body_mm
+            d = body_mm + self.cell
             end = body_mm + look_mm
             while d <= end:
                 px = x_mm + ((d * ux) >> 14)

@@ -1,0 +1,88 @@
+"""The grid of seen space (firmware/seen.py) and how the guard holds its frontier."""
+
+import math
+
+import pytest
+
+from firmware.config import Config
+from firmware.guard import Guard
+from firmware.memory import Memory
+from firmware.seen import Seen
+
+ROOM = (1000, 2000, 6000, 4000)            # x, y, length, width [mm]
+
+
+def _seen():
+    s = Seen(8192, 50)
+    s.set_room(0, *ROOM)
+    return s
+
+
+def _unit(deg):
+    a = math.radians(deg)
+    return round(16384 * math.cos(a)), round(16384 * math.sin(a))
+
+
+def test_cells_double_until_the_room_fits_the_bit_array():
+    s = Seen(8192, 50)
+    s.set_room(0, 0, 0, 14400, 8000)                 # the suite's largest room: 50 mm
+    assert s.cell == 50 and s.nx * s.ny <= 8192 * 8
+    s.set_room(1, 0, 0, 30000, 20000)                # a hall: coarser, never past the array
+    assert s.cell == 100 and s.nx * s.ny <= 8192 * 8
+    s.set_room(1, 0, 0, 40000, 30000)
+    assert s.cell == 200 and s.nx * s.ny <= 8192 * 8
+    assert s.room == 1
+
+
+def test_a_new_room_is_unseen_and_outside_the_room_counts_as_seen():
+    s = _seen()
+    assert not s.seen(3000, 4000)
+    s.mark(3000, 4000)
+    assert s.seen(3000, 4000) and s.seen(3049, 4049) and not s.seen(3051, 4000)
+    assert s.seen(900, 4000) and s.seen(3000, 6100)   # beyond the walls: the walls are known
+    s.set_room(0, *ROOM)
+    assert not s.seen(3000, 4000)                     # a new grid forgets
+
+
+def test_a_ray_marks_what_it_crossed_and_nothing_beyond():
+    s = _seen()
+    ux, uy = _unit(30)
+    s.ray(3000, 4000, ux, uy, 400)
+    for d in range(0, 401, 20):
+        assert s.seen(3000 + d * ux // 16384, 4000 + d * uy // 16384), d
+    assert not s.seen(3000 + 520 * ux // 16384, 4000 + 520 * uy // 16384)
+    ux, uy = _unit(120)                               # another direction: unseen
+    assert not s.seen(3000 + 200 * ux // 16384, 4000 + 200 * uy // 16384)
+
+
+def test_the_frontier_lies_where_the_seen_disk_ends_and_only_where_asked():
+    s = _seen()
+    s.disk(3000, 4000, 400)                           # taken for free round the AGV
+    s.body(3000, 4000, 250)
+    vx, vy = [0] * 48, [0] * 48
+    n = s.frontier(3000, 4000, 250, 300, 16384, 0, 16384, vx, vy)
+    assert n == 32                                    # all round
+    for k in range(n):
+        assert 380 <= math.hypot(vx[k] - 3000, vy[k] - 4000) <= 460
+    s.ray(3000 + 250, 4000, 16384, 0, 800)            # a ray east finds nothing
+    assert s.frontier(3000, 4000, 250, 300, 16384, 0, 16384, vx, vy) == 31
+    # behind only (cosine with the heading east below cos 110 deg)
+    n = s.frontier(3000, 4000, 250, 300, 16384, 0, -5604, vx, vy)
+    assert 0 < n < 32 and all(vx[k] < 3000 - 100 for k in range(n))
+
+
+def test_out_of_the_fan_unseen_space_holds_the_guard_inside_it_does_not():
+    cfg = Config()
+    mem = Memory(cfg.memory_points, 160, cfg.memory_spacing_mm, 1200)
+    g = Guard(cfg, mem)
+    g.walls = 0
+    mem.cx, mem.cy = 3000, 4000
+    mem.nf = 1
+    for deg, counts in ((90, True), (30, False)):
+        ux, uy = _unit(deg)
+        mem.fx[0] = 3000 + 300 * ux // 16384          # 50 mm from the rim
+        mem.fy[0] = 4000 + 300 * uy // 16384
+        mem.gather(3000, 4000)
+        assert mem.v1 - mem.v0 == 1
+        c = g.clearance_now(0)                       # heading east
+        assert (c == pytest.approx(50, abs=2)) == counts, (deg, c)

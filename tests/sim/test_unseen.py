@@ -1,0 +1,33 @@
+"""Going round an obstacle the stick saw only in part, the body does not touch the rest.
+
+The stick's +-45 deg fan sees what lies ahead; passing a box with it 50-90 deg off the
+heading, the face the flank turns into may never have been inside the fan, and the guard
+(firmware/guard.py) knew only the points the fan touched. firmware/seen.py keeps which space
+some ray has crossed; near a remembered point, space no ray has crossed counts as occupied
+until the fan has looked at it (docs/navigation.md, section 4).
+"""
+
+from host.floorplan import parse_floorplan
+from sim.runner import run_scenario
+from sim.scenario import DoorOrder, Polygon, Scenario, SimSettings, Start
+
+# the suite's box-399 (bengala bench --seed 7, scenario 392): put down facing west, the
+# door east; the AGV goes round a 0.65 m x 1.35 m box below it and turns north-east past its
+# south-east corner. Before the grid it touched the box's south face, never inside the fan,
+# 6.4 cm deep.
+ROOM = parse_floorplan({
+    "name": "box-399", "rooms": [{"id": "room", "x": 0.0, "y": 0.0, "length": 5.4,
+                                  "width": 3.36}],
+    "doors": [{"id": "door", "rooms": ["room"], "x": 5.4, "y": 2.07, "width": 1.28}]},
+    "box-399")
+BOXES = (Polygon(((2.421, 2.154), (3.068, 2.105), (3.087, 2.353), (2.44, 2.402))),
+         Polygon(((1.639, 0.847), (2.284, 0.876), (2.224, 2.215), (1.579, 2.186))))
+
+
+def test_round_a_box_whose_face_the_fan_never_saw_without_touching_it():
+    scn = Scenario("box-399", "box-399.toml", ROOM, Start("room", 0.668, 2.413, 170.8),
+                   (DoorOrder("door"),), BOXES,
+                   SimSettings(seed=399, time_limit_s=90.0, sensor_noise_m=0.005))
+    (o,) = run_scenario(scn).orders
+    assert o.reached, o
+    assert o.collisions == 0 and o.min_clearance_m > 0.0, o
