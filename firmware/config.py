@@ -73,6 +73,7 @@ class Config:
         self.seen_look_mm = 300         # unseen cells are looked for this far from the rim [mm]
         self.seen_flank = 0
         self.seen_after_mm = 500
+        self.seen_give_ms = 1500
         self.seen_cmax_q14 = 16384
         self.seen_near_mm = 700         # ... on the flanks (within unknown_from_bam of the
         #                                 heading) only with a remembered point this near

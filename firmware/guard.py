@@ -285,7 +285,8 @@ class Guard:
         best = -1
         self.pick_v = 0
         self.pick_s = 0
-        for sp in (self.min_speed, -self.back_speed):
+        for j in range(2):             # forward, then backward (no tuple: no allocation)
+            sp = self.min_speed if j == 0 else -self.back_speed
             h = self.horizon_mm(sp)
             k = -_STEPS
             while k <= _STEPS:

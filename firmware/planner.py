@@ -122,6 +122,7 @@ class Planner:
         self.stuck = 0                    # 1: a stall was detected, sweep in the next step
         self.rev_goal = 0                 # 1: backing away from a goal point beside or behind
         self.fresh = 1                    # 1: no order since set_pose (firmware/memory.py)
+        self.seen_stop_ms = 0             # the guard stopped, unseen space held, this long
         self.seen_x = 0                   # where the grid of seen space was begun [mm]
         self.seen_y = 0
         self.stalls = 0                   # stalls detected so far
@@ -306,6 +307,7 @@ class Planner:
         sn.disk(x, y, c.radius_mm + c.unknown_ring_mm)
         self.seen_x = x
         self.seen_y = y
+        self.seen_stop_ms = 0
         if c.seen_flank:
             th = o.heading()
             sn.disk(x, y, c.radius_mm + c.unknown_ring_mm + c.seen_look_mm, cos_q14(th),
@@ -516,6 +518,19 @@ class Planner:
                     py = ym + (py - ym) * R // (R + r)
                 mem.add(px, py)
 
+    def _seen_stop(self, speed_mm_s):
+        """The guard found no safe leg while unseen space is held: after seen_give_ms of
+        that, the frontier is given up for the rest of the room (the fan cannot look
+        without the body turning into it; the ring stays)."""
+        m = self.mem
+        if speed_mm_s != 0 or m.nf == 0 or self.cfg.seen_give_ms <= 0:
+            self.seen_stop_ms = 0
+            return
+        self.seen_stop_ms += self.cfg.period_ms
+        if self.seen_stop_ms >= self.cfg.seen_give_ms:
+            m.unknown = 0
+            m.nf = 0
+
     def _near_point(self, x_mm, y_mm, d_mm):
         """1 when a remembered point of the last close list lies within d_mm (box) of
         (x, y) [mm]."""
@@ -633,6 +648,7 @@ class Planner:
                                                    cdeg_to_bam(self.ctl.steer_cdeg)):
                     self.ctl.speed_mm_s = g.speed
                     self.ctl.steer_cdeg = bam_to_cdeg(g.steer)
+            self._seen_stop(self.ctl.speed_mm_s)
             mode = P.MODE_DRIVE
         else:
             self.ctl.stop()
