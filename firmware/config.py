@@ -65,19 +65,19 @@ class Config:
         #                                 finds it free [mm]; 0: off
         self.unknown_from_bam = 20025   # ... beyond this angle from the heading [BAM] (110 deg:
         #                                 turning, the rear swings out; the flanks were seen)
-        self.seen_cell_mm = 50          # what no ray has seen stays occupied all the order
-        #                                 long (firmware/seen.py): a grid of this cell side
-        #                                 [mm] over the room; 0: only the ring above
+        self.seen_cell_mm = 50          # near a remembered point, space no ray has crossed
+        #                                 is occupied (firmware/seen.py): a grid of this
+        #                                 cell side over the room [mm]; 0: off
         self.seen_bytes = 8192          # the grid's bit array [bytes] (cells double in
         #                                 size until the room fits)
         self.seen_look_mm = 300         # unseen cells are looked for this far from the rim [mm]
-        self.seen_flank = 0
-        self.seen_after_mm = 500
-        self.seen_give_ms = 1500
-        self.seen_cmax_q14 = 16384
-        self.seen_near_mm = 700         # ... on the flanks (within unknown_from_bam of the
-        #                                 heading) only with a remembered point this near
-        #                                 (box) [mm]
+        self.seen_near_mm = 700         # ... while a remembered point is this near the
+        #                                 centre (box) [mm]
+        self.seen_after_mm = 500        # ... and the AGV this far (box) from where the
+        #                                 room's grid began (the ring holds there) [mm]
+        self.seen_give_ms = 0           # the guard stopped this long with no safe leg and
+        #                                 the frontier held: given up for the room [ms];
+        #                                 0: never (docs/bench.md section 6)
         # the guard (firmware/guard.py): a command whose predicted sweep of the body comes
         # closer than guard_margin_mm to a remembered point or a wall is replaced
         self.guard = 1                  # 0: off

@@ -292,10 +292,8 @@ class Planner:
         return OK
 
     def _seen_room(self, rx, ry, rl, rw):
-        """A room the grid of seen space is not of: a new grid, what the AGV was put down
-        (or came) in taken for free: within unknown_ring_mm of the rim, and the flanks out
-        to seen_look_mm beyond that (unknown_from_bam either side of the heading: turning,
-        the flanks swing out first; the body cannot turn to look without)."""
+        """A room the grid of seen space is not of: a new grid, with what the AGV was put
+        down (or came) in, within unknown_ring_mm of the rim, taken for seen."""
         sn = self.seen
         if sn is None or sn.room == self.room:
             return
@@ -308,10 +306,6 @@ class Planner:
         self.seen_x = x
         self.seen_y = y
         self.seen_stop_ms = 0
-        if c.seen_flank:
-            th = o.heading()
-            sn.disk(x, y, c.radius_mm + c.unknown_ring_mm + c.seen_look_mm, cos_q14(th),
-                    sin_q14(th), cos_q14(c.unknown_from_bam))
         self.mem.unknown = 1
 
     def _door_blocked(self):
@@ -494,8 +488,7 @@ class Planner:
             mem.nf = 0
             if mem.unknown and absmax(xm - self.seen_x, ym - self.seen_y) >= c.seen_after_mm \
                     and self._near_point(xm, ym, c.seen_near_mm):
-                mem.nf = sn.frontier(xm, ym, R, c.seen_look_mm, cos_q14(th), sin_q14(th),
-                                     c.seen_cmax_q14, mem.fx, mem.fy)
+                mem.nf = sn.frontier(xm, ym, R, c.seen_look_mm, mem.fx, mem.fy)
         if mem.nv:
             for i in range(st.n):
                 a = th + st.alpha[i]

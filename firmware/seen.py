@@ -18,7 +18,7 @@ Units: positions [mm] (Q0), directions as unit vectors Q14. Nothing allocates af
 ``__init__``.
 """
 
-from firmware.fixmath import cos_q14, isqrt, sin_q14
+from firmware.fixmath import cos_q14, sin_q14
 
 try:
     from micropython import const
@@ -85,17 +85,25 @@ class Seen:
     def ray(self, ox_mm, oy_mm, ux_q14, uy_q14, free_mm):
         """A ray from (ox, oy) [mm] along (ux, uy) (Q14) found nothing for free_mm: every
         cell it crosses is seen (sampled each half cell)."""
-        h = self.cell >> 1
+        c = self.cell
+        h = c >> 1
+        nx = self.nx
+        ny = self.ny
+        b = self.bits
+        x0 = ox_mm - self.x0
+        y0 = oy_mm - self.y0
         d = 0
         while d <= free_mm:
-            self.mark(ox_mm + ((d * ux_q14) >> 14), oy_mm + ((d * uy_q14) >> 14))
+            i = (x0 + ((d * ux_q14) >> 14)) // c            # mark(), inline: the step's
+            j = (y0 + ((d * uy_q14) >> 14)) // c            # hottest loop
+            if i >= 0 and i < nx and j >= 0 and j < ny:
+                k = j * nx + i
+                b[k >> 3] |= 1 << (k & 7)
             d += h
 
-    def disk(self, x_mm, y_mm, r_mm, hx_q14=0, hy_q14=0, cmin_q14=-16384):
-        """Every cell whose centre lies within r_mm of (x, y) [mm] and, seen from there,
-        within the angle whose cosine is cmin (Q14) of the direction (hx, hy) (unit, Q14)
-        is seen: what is taken for free round the AGV when it begins in a room (the
-        defaults: all round)."""
+    def disk(self, x_mm, y_mm, r_mm):
+        """Every cell whose centre lies within r_mm of (x, y) [mm] is seen: what is taken
+        for free round the AGV when it begins in a room."""
         c = self.cell
         i0 = (x_mm - r_mm - self.x0) // c
         i1 = (x_mm + r_mm - self.x0) // c
@@ -106,31 +114,38 @@ class Seen:
             dy = self.y0 + j * c + (c >> 1) - y_mm
             for i in range(i0, i1 + 1):
                 dx = self.x0 + i * c + (c >> 1) - x_mm
-                d = dx * dx + dy * dy
-                if d <= rr and (cmin_q14 <= -16384
-                                or dx * hx_q14 + dy * hy_q14 >= cmin_q14 * isqrt(d)):
+                if dx * dx + dy * dy <= rr:
                     self.mark(self.x0 + i * c, self.y0 + j * c)
 
     def body(self, x_mm, y_mm, body_mm):
         """The body, centre (x, y) [mm], radius body_mm, is there: the cells of its rim
         (the last cell inside) become seen, along each of _DIRS directions (its inside
         was rim, or the disk a room began with, before)."""
-        h = self.cell >> 1
-        for k in range(_DIRS):
-            ux = self.ux[k]
-            uy = self.uy[k]
-            d = body_mm - self.cell
+        c = self.cell
+        h = c >> 1
+        nx = self.nx
+        ny = self.ny
+        b = self.bits
+        x0 = x_mm - self.x0
+        y0 = y_mm - self.y0
+        for n in range(_DIRS):
+            ux = self.ux[n]
+            uy = self.uy[n]
+            d = body_mm - c
             while d < body_mm:
-                self.mark(x_mm + ((d * ux) >> 14), y_mm + ((d * uy) >> 14))
+                i = (x0 + ((d * ux) >> 14)) // c            # mark(), inline
+                j = (y0 + ((d * uy) >> 14)) // c
+                if i >= 0 and i < nx and j >= 0 and j < ny:
+                    k = j * nx + i
+                    b[k >> 3] |= 1 << (k & 7)
                 d += h
 
-    def frontier(self, x_mm, y_mm, body_mm, look_mm, hx, hy, cmax_q14, vx, vy):
+    def frontier(self, x_mm, y_mm, body_mm, look_mm, vx, vy):
         """Along each of _DIRS directions from the centre (x, y) [mm], from a cell
-        beyond the rim (body_mm: the rim's own cells are the body's, half seen, and the
-        guard keeps a margin) out to body_mm + look_mm, the first point in an unseen cell
-        goes into
-        vx, vy [mm, building frame]; looked for only in directions whose cosine with the
-        heading (hx, hy) (unit, Q14) is below cmax (Q14; 16384 and above: all round).
+        beyond the rim (body_mm; the rim's own cells are the body's, half seen) out to
+        body_mm + look_mm, the first point in an unseen cell goes into vx, vy [mm,
+        building frame]. Begun a cell out, it does not wall the body in: it holds the
+        guard from driving or turning into unseen space faster than a cell at a time.
 
         :return: the points written (<= _DIRS)
         """
@@ -139,8 +154,6 @@ class Seen:
         for k in range(_DIRS):
             ux = self.ux[k]
             uy = self.uy[k]
-            if cmax_q14 < 16384 and (ux * hx + uy * hy) >> 14 >= cmax_q14:
-                continue
             d = body_mm + self.cell
             end = body_mm + look_mm
             while d <= end:

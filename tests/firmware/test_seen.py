@@ -55,20 +55,18 @@ def test_a_ray_marks_what_it_crossed_and_nothing_beyond():
     assert not s.seen(3000 + 200 * ux // 16384, 4000 + 200 * uy // 16384)
 
 
-def test_the_frontier_lies_where_the_seen_disk_ends_and_only_where_asked():
+def test_the_frontier_lies_where_the_seen_disk_ends_and_not_where_a_ray_looked():
     s = _seen()
     s.disk(3000, 4000, 400)                           # taken for free round the AGV
     s.body(3000, 4000, 250)
     vx, vy = [0] * 48, [0] * 48
-    n = s.frontier(3000, 4000, 250, 300, 16384, 0, 16384, vx, vy)
+    n = s.frontier(3000, 4000, 250, 300, vx, vy)
     assert n == 32                                    # all round
     for k in range(n):
         assert 380 <= math.hypot(vx[k] - 3000, vy[k] - 4000) <= 460
     s.ray(3000 + 250, 4000, 16384, 0, 800)            # a ray east finds nothing
-    assert s.frontier(3000, 4000, 250, 300, 16384, 0, 16384, vx, vy) == 31
-    # behind only (cosine with the heading east below cos 110 deg)
-    n = s.frontier(3000, 4000, 250, 300, 16384, 0, -5604, vx, vy)
-    assert 0 < n < 32 and all(vx[k] < 3000 - 100 for k in range(n))
+    assert s.frontier(3000, 4000, 250, 300, vx, vy) == 31
+    assert not any(vx[k] > 3000 and abs(vy[k] - 4000) < 20 for k in range(31))  # none east
 
 
 def test_out_of_the_fan_unseen_space_holds_the_guard_inside_it_does_not():
