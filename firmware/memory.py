@@ -123,22 +123,24 @@ class Memory:
             qy[k] = dy
             k += 1
         self.v0 = k                   # the virtual points are close[v0:v1]
-        for i in range(self.nv):
-            dx = self.vx[i] - x_mm
-            dy = self.vy[i] - y_mm
-            if dx < lim and dx > -lim and dy < lim and dy > -lim and k < cap:
-                qx[k] = dx
-                qy[k] = dy
+        k = self._virtual(self.vx, self.vy, self.nv, k)
+        self.v1 = self._virtual(self.fx, self.fy, self.nf, k)
+        self.nq = self.v1
+
+    def _virtual(self, xs, ys, n, k):
+        """Virtual points xs, ys[:n] [mm] within near_mm (box) of the centre into the
+        close list from index k on (while it has room). :return: the next index"""
+        lim = self.near
+        x = self.cx
+        y = self.cy
+        for i in range(n):
+            dx = xs[i] - x
+            dy = ys[i] - y
+            if dx < lim and dx > -lim and dy < lim and dy > -lim and k < self.close_size:
+                self.qx[k] = dx
+                self.qy[k] = dy
                 k += 1
-        for i in range(self.nf):
-            dx = self.fx[i] - x_mm
-            dy = self.fy[i] - y_mm
-            if dx < lim and dx > -lim and dy < lim and dy > -lim and k < cap:
-                qx[k] = dx
-                qy[k] = dy
-                k += 1
-        self.v1 = k
-        self.nq = k
+        return k
 
     def add(self, x_mm, y_mm):
         """Remember the obstacle point (x, y) [mm] unless a close point is within spacing.

@@ -85,6 +85,11 @@ class Seen:
     def ray(self, ox_mm, oy_mm, ux_q14, uy_q14, free_mm):
         """A ray from (ox, oy) [mm] along (ux, uy) (Q14) found nothing for free_mm: every
         cell it crosses is seen (sampled each half cell)."""
+        self._line(ox_mm, oy_mm, ux_q14, uy_q14, 0, free_mm)
+
+    def _line(self, ox_mm, oy_mm, ux_q14, uy_q14, d0_mm, d1_mm):
+        """Mark the points from (ox, oy) [mm] along (ux, uy) (Q14), d0 to d1 [mm] from
+        it, each half cell (``mark`` inline: the step's hottest loop)."""
         c = self.cell
         h = c >> 1
         nx = self.nx
@@ -92,10 +97,10 @@ class Seen:
         b = self.bits
         x0 = ox_mm - self.x0
         y0 = oy_mm - self.y0
-        d = 0
-        while d <= free_mm:
-            i = (x0 + ((d * ux_q14) >> 14)) // c            # mark(), inline: the step's
-            j = (y0 + ((d * uy_q14) >> 14)) // c            # hottest loop
+        d = d0_mm
+        while d <= d1_mm:
+            i = (x0 + ((d * ux_q14) >> 14)) // c
+            j = (y0 + ((d * uy_q14) >> 14)) // c
             if i >= 0 and i < nx and j >= 0 and j < ny:
                 k = j * nx + i
                 b[k >> 3] |= 1 << (k & 7)
@@ -121,24 +126,8 @@ class Seen:
         """The body, centre (x, y) [mm], radius body_mm, is there: the cells of its rim
         (the last cell inside) become seen, along each of _DIRS directions (its inside
         was rim, or the disk a room began with, before)."""
-        c = self.cell
-        h = c >> 1
-        nx = self.nx
-        ny = self.ny
-        b = self.bits
-        x0 = x_mm - self.x0
-        y0 = y_mm - self.y0
         for n in range(_DIRS):
-            ux = self.ux[n]
-            uy = self.uy[n]
-            d = body_mm - c
-            while d < body_mm:
-                i = (x0 + ((d * ux) >> 14)) // c            # mark(), inline
-                j = (y0 + ((d * uy) >> 14)) // c
-                if i >= 0 and i < nx and j >= 0 and j < ny:
-                    k = j * nx + i
-                    b[k >> 3] |= 1 << (k & 7)
-                d += h
+            self._line(x_mm, y_mm, self.ux[n], self.uy[n], body_mm - self.cell, body_mm - 1)
 
     def frontier(self, x_mm, y_mm, body_mm, look_mm, vx, vy):
         """Along each of _DIRS directions from the centre (x, y) [mm], from a cell
