@@ -66,6 +66,7 @@ class Escape:
         self.watch_mm = cfg.watch_mm
         self.watch_steps = cfg.watch_s * 1000 // cfg.period_ms
         self.follow_mm = cfg.follow_mm
+        self.keep_seen = cfg.seen_follow           # 1: the seen grid's frontier stays on
         self.away_mm = cfg.loop_away_mm
         self.close_mm = cfg.loop_close_mm
         self.max_follow_mm = cfg.max_follow_mm
@@ -129,8 +130,9 @@ class Escape:
         # the unknown ring (firmware/memory.py) can hold the AGV where it cannot turn to
         # look: stagnation gives it up, and space no ray has seen counts as free again
         mem.nv = 0
-        mem.nf = 0
-        mem.unknown = 0
+        if not self.keep_seen:
+            mem.nf = 0
+            mem.unknown = 0
         self.episodes += 1
         self.sx = x_mm
         self.sy = y_mm
