@@ -473,15 +473,24 @@ class Planner:
         xm = x // 1000
         ym = y // 1000
         sn = self.seen
-        if sn is not None:
+        if sn is not None or mem.nv:
+            # what each ray found free: seen in the grid, and the ring's points it passed
             for i in range(st.n):
                 a = th + st.alpha[i]
                 ux = cos_q14(a)
                 uy = sin_q14(a)
+                ox = xm + ((R * ux) >> 14)              # the sensor, on the rim [mm]
+                oy = ym + ((R * uy) >> 14)
                 r = st.range_mm[i]
-                free = c.range_max_mm if r < 0 else r - (sn.cell >> 1)
-                if free > 0:
-                    sn.ray(xm + ((R * ux) >> 14), ym + ((R * uy) >> 14), ux, uy, free)
+                if sn is not None:
+                    free = c.range_max_mm if r < 0 else r - (sn.cell >> 1)
+                    if free > 0:
+                        sn.ray(ox, oy, ux, uy, free)
+                if mem.nv:
+                    free = c.range_max_mm if r < 0 else r - c.memory_spacing_mm
+                    if free > 0:
+                        mem.unveil(ox, oy, ux, uy, free)
+        if sn is not None:
             # unseen space counts near a remembered point: going round an obstacle, the
             # flank turns into what the fan never saw (in the open the ring does)
             sn.body(xm, ym, R)
@@ -489,15 +498,6 @@ class Planner:
             if mem.unknown and absmax(xm - self.seen_x, ym - self.seen_y) >= c.seen_after_mm \
                     and self._near_point(xm, ym, c.seen_near_mm):
                 mem.nf = sn.frontier(xm, ym, R, c.seen_look_mm, mem.fx, mem.fy)
-        if mem.nv:
-            for i in range(st.n):
-                a = th + st.alpha[i]
-                ux = cos_q14(a)
-                uy = sin_q14(a)
-                r = st.range_mm[i]
-                free = c.range_max_mm if r < 0 else r - c.memory_spacing_mm
-                if free > 0:
-                    mem.unveil(xm + ((R * ux) >> 14), ym + ((R * uy) >> 14), ux, uy, free)
         mem.gather(xm, ym)
         for i in range(st.n):
             r = st.range_mm[i]
