@@ -127,6 +127,33 @@ class Memory:
         self.v1 = self._virtual(self.fx, self.fy, self.nf, k)
         self.nq = self.v1
 
+    def near_point(self, x_mm, y_mm, d_mm):
+        """1 when a remembered point of the close list lies within d_mm (box) of (x, y)
+        [mm] (the list of the last ``gather``)."""
+        ex = x_mm - self.cx
+        ey = y_mm - self.cy
+        qx = self.qx
+        qy = self.qy
+        for k in range(self.v0):
+            dx = qx[k] - ex
+            dy = qy[k] - ey
+            if dx < d_mm and dx > -d_mm and dy < d_mm and dy > -d_mm:
+                return 1
+        return 0
+
+    def local_frontier(self, d_mm):
+        """Keep only the frontier points (fx, fy[:nf]) with a remembered point within d_mm
+        (box): an obstacle's unseen face lies next to the part of it the fan saw; unseen
+        space far from any is the flank of the AGV's own turns, where the fan never looked
+        and nothing was found near."""
+        n = 0
+        for k in range(self.nf):
+            if self.near_point(self.fx[k], self.fy[k], d_mm):
+                self.fx[n] = self.fx[k]
+                self.fy[n] = self.fy[k]
+                n += 1
+        self.nf = n
+
     def _virtual(self, xs, ys, n, k):
         """Virtual points xs, ys[:n] [mm] within near_mm (box) of the centre into the
         close list from index k on (while it has room). :return: the next index"""

@@ -496,8 +496,10 @@ class Planner:
             sn.body(xm, ym, R)
             mem.nf = 0
             if mem.unknown and absmax(xm - self.seen_x, ym - self.seen_y) >= c.seen_after_mm \
-                    and self._near_point(xm, ym, c.seen_near_mm):
+                    and mem.near_point(xm, ym, c.seen_near_mm):
                 mem.nf = sn.frontier(xm, ym, R, c.seen_look_mm, mem.fx, mem.fy)
+                if c.seen_local_mm > 0:
+                    mem.local_frontier(c.seen_local_mm)
         mem.gather(xm, ym)
         for i in range(st.n):
             r = st.range_mm[i]
@@ -523,19 +525,6 @@ class Planner:
         if self.seen_stop_ms >= self.cfg.seen_give_ms:
             m.unknown = 0
             m.nf = 0
-
-    def _near_point(self, x_mm, y_mm, d_mm):
-        """1 when a remembered point of the last close list lies within d_mm (box) of
-        (x, y) [mm]."""
-        m = self.mem
-        ex = x_mm - m.cx
-        ey = y_mm - m.cy
-        for k in range(m.v0):
-            dx = m.qx[k] - ex
-            dy = m.qy[k] - ey
-            if dx < d_mm and dx > -d_mm and dy < d_mm and dy > -d_mm:
-                return 1
-        return 0
 
     def _navigate(self, x, y, th):
         """Sense, follow the field, steer: the step's work while not held.

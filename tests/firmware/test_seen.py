@@ -84,3 +84,19 @@ def test_out_of_the_fan_unseen_space_holds_the_guard_inside_it_does_not():
         assert mem.v1 - mem.v0 == 1
         c = g.clearance_now(0)                       # heading east
         assert (c == pytest.approx(50, abs=2)) == counts, (deg, c)
+
+
+def test_the_local_frontier_keeps_unseen_space_next_to_a_remembered_point_only():
+    cfg = Config()
+    mem = Memory(cfg.memory_points, 160, cfg.memory_spacing_mm, 1200)
+    mem.gather(3000, 4000)
+    assert mem.add(3600, 4000)                        # an obstacle point 600 mm east
+    mem.gather(3000, 4000)
+    assert mem.near_point(3000, 4000, 700) and not mem.near_point(3000, 4000, 600)
+    pts = [(3400, 4100), (3000, 3600), (3350, 4000), (2700, 4000)]   # unseen cells
+    for k, (x, y) in enumerate(pts):
+        mem.fx[k], mem.fy[k] = x, y
+    mem.nf = len(pts)
+    mem.local_frontier(300)
+    kept = sorted(zip(mem.fx[:mem.nf], mem.fy[:mem.nf]))
+    assert kept == [(3350, 4000), (3400, 4100)]      # beside the obstacle, not the turn's flank
