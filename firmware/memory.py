@@ -44,6 +44,7 @@ class Memory:
         self.close_size = close_size
         self.qx = [0] * close_size    # close points relative to the centre [mm]
         self.qy = [0] * close_size
+        self.qk = [0] * close_size    # scratch: indices of close points (local_frontier)
         self.nq = 0
         self.cx = 0                   # the centre the close list is relative to [mm]
         self.cy = 0
@@ -141,17 +142,34 @@ class Memory:
                 return 1
         return 0
 
-    def local_frontier(self, d_mm):
+    def local_frontier(self, reach_mm, d_mm):
         """Keep only the frontier points (fx, fy[:nf]) with a remembered point within d_mm
         (box): an obstacle's unseen face lies next to the part of it the fan saw; unseen
         space far from any is the flank of the AGV's own turns, where the fan never looked
-        and nothing was found near."""
+        and nothing was found near. reach_mm: the frontier lies within it (box) of the close
+        list's centre, so only the points within reach + d of it are looked at."""
+        qx = self.qx
+        qy = self.qy
+        qk = self.qk
+        lim = reach_mm + d_mm
+        m = 0
+        for k in range(self.v0):
+            if qx[k] < lim and qx[k] > -lim and qy[k] < lim and qy[k] > -lim:
+                qk[m] = k
+                m += 1
         n = 0
-        for k in range(self.nf):
-            if self.near_point(self.fx[k], self.fy[k], d_mm):
-                self.fx[n] = self.fx[k]
-                self.fy[n] = self.fy[k]
-                n += 1
+        for i in range(self.nf):
+            ex = self.fx[i] - self.cx
+            ey = self.fy[i] - self.cy
+            for j in range(m):
+                k = qk[j]
+                dx = qx[k] - ex
+                dy = qy[k] - ey
+                if dx < d_mm and dx > -d_mm and dy < d_mm and dy > -d_mm:
+                    self.fx[n] = self.fx[i]
+                    self.fy[n] = self.fy[i]
+                    n += 1
+                    break
         self.nf = n
 
     def _virtual(self, xs, ys, n, k):
