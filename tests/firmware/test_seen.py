@@ -1,6 +1,10 @@
 """The grid of seen space (firmware/seen.py) and how the guard holds its frontier."""
 
 import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -8,6 +12,9 @@ from firmware.config import Config
 from firmware.guard import Guard
 from firmware.memory import Memory
 from firmware.seen import Seen
+from tests.mp import micropython_or_skip
+
+ROOT = Path(__file__).resolve().parents[2]
 
 ROOM = (1000, 2000, 6000, 4000)            # x, y, length, width [mm]
 
@@ -100,3 +107,45 @@ def test_the_local_frontier_keeps_unseen_space_next_to_a_remembered_point_only()
     mem.local_frontier(600, 300)
     kept = sorted(zip(mem.fx[:mem.nf], mem.fy[:mem.nf]))
     assert kept == [(3350, 4000), (3400, 4100)]      # beside the obstacle, not the turn's flank
+
+
+_LOCAL = """\
+try:
+    import micropython
+except ImportError:
+    class micropython:
+        heap_lock = staticmethod(lambda: None)
+        heap_unlock = staticmethod(lambda: None)
+from firmware.memory import Memory
+
+mem = Memory(256, 160, 50, 1200)
+mem.gather(3000, 4000)
+for k in range(40):                                  # a wall of points 500-700 mm east
+    mem.add(3500 + (k % 5) * 50, 3000 + k * 50)
+mem.gather(3000, 4000)
+for k in range(32):                                  # a ring of unseen cells 300 mm out
+    mem.fx[k] = 3000 + (300 * (k - 16)) // 16
+    mem.fy[k] = 4000 + (k % 2) * 300 - 150
+mem.nf = 32
+micropython.heap_lock()
+mem.local_frontier(600, 300)
+micropython.heap_unlock()
+print(mem.nf, [(mem.fx[k], mem.fy[k]) for k in range(mem.nf)])
+"""
+
+
+def test_the_local_frontier_allocates_nothing_under_micropython_and_agrees(tmp_path):
+    exe = micropython_or_skip()
+    script = tmp_path / "local.py"
+    script.write_text(_LOCAL)
+    mp = subprocess.run([exe, str(script)], capture_output=True, text=True, timeout=60,
+                        env=dict(os.environ, MICROPYPATH=str(ROOT)), cwd=ROOT)
+    assert mp.returncode == 0, mp.stdout + mp.stderr          # MemoryError under heap_lock
+    cp = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                        timeout=60, env=dict(os.environ, PYTHONPATH=str(ROOT)), cwd=ROOT)
+    assert cp.returncode == 0, cp.stderr
+    assert mp.stdout == cp.stdout
+    n, kept = cp.stdout.split(" ", 1)
+    kept = eval(kept)                                 # noqa: S307 - our own script's list
+    assert 0 < int(n) == len(kept) < 32
+    assert all(x >= 3200 for x, _y in kept)           # within 300 mm of the wall, no more
