@@ -75,9 +75,9 @@ class Config:
         #                                 centre (box) [mm]
         self.seen_after_mm = 500        # ... and the AGV this far (box) from where the
         #                                 room's grid began (the ring holds there) [mm]
-        self.seen_local_mm = 0          # ... and only where a remembered point is this near
+        self.seen_local_mm = 300        # ... and only where a remembered point is this near
         #                                 the unseen cell (box) [mm]; 0: everywhere
-        self.seen_follow = 0            # 1: the frontier is kept in boundary following
+        self.seen_follow = 1            # 1: the frontier is kept in boundary following
         #                                 (0: given up with the ring; docs/bench.md 6)
         self.seen_give_ms = 0           # the guard stopped this long with no safe leg and
         #                                 the frontier held: given up for the room [ms];
