@@ -496,6 +496,9 @@ def _cmd_bus(a: argparse.Namespace) -> int:
 
     with contextlib.suppress(ValueError):        # not in the main thread: Ctrl-C only
         signal.signal(signal.SIGTERM, lambda *_: hub.stop())
+        # Ctrl-C (SIGINT) stops it even when it was started with SIGINT ignored, as a
+        # script's background job is (Python then leaves SIGINT ignored)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         hub.serve_forever()
     except KeyboardInterrupt:

@@ -375,11 +375,27 @@ def test_micropython_hal_exchanges_frames_with_python_can(hub: Hub, tmp_path: Pa
 # ----------------------------------------------------------------------------------------------
 # bengala bus
 
-def _start_bus(*args: str) -> subprocess.Popen:
+def _start_bus(*args: str, sigint_ignored: bool = False) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
+    pre = (lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) if sigint_ignored else None
     return subprocess.Popen([sys.executable, "-m", "host.cli", "bus", *args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=env, cwd=ROOT)
+                            env=env, cwd=ROOT, preexec_fn=pre)
+
+
+def test_ctrl_c_stops_the_bus_started_as_a_background_job() -> None:
+    # a shell script's `bengala bus &` starts it with SIGINT ignored
+    p = _start_bus("--port", "0", sigint_ignored=True)
+    try:
+        assert p.stdout is not None
+        assert "socketcand hub on" in p.stdout.readline()
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=TIMEOUT_S)
+        assert p.returncode == 0, err
+        assert "bengala bus: stopped; 0 clients served, 0 frames forwarded" in out
+    finally:
+        p.kill()
+        p.wait()
 
 
 def test_bengala_bus_serves_until_ctrl_c_and_says_who_came(tmp_path: Path) -> None:
