@@ -487,18 +487,19 @@ def _cmd_bus(a: argparse.Namespace) -> int:
             print(f"{stamp} {peer} error: {detail}", flush=True)
 
     hub = Hub(a.host, a.port, on_event=event)
-    try:
-        hub.bind()
-    except OSError as e:
-        raise UsageError(f"--host {a.host} --port {a.port}: cannot listen: "
-                         f"{e.strerror or e}") from None
     import signal
 
     with contextlib.suppress(ValueError):        # not in the main thread: Ctrl-C only
         signal.signal(signal.SIGTERM, lambda *_: hub.stop())
         # Ctrl-C (SIGINT) stops it even when it was started with SIGINT ignored, as a
-        # script's background job is (Python then leaves SIGINT ignored)
+        # script's background job is (Python then leaves SIGINT ignored); set before the
+        # "listening" line, which tells a client it may connect (or signal)
         signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        hub.bind()
+    except OSError as e:
+        raise UsageError(f"--host {a.host} --port {a.port}: cannot listen: "
+                         f"{e.strerror or e}") from None
     try:
         hub.serve_forever()
     except KeyboardInterrupt:
