@@ -66,6 +66,7 @@ class Escape:
         self.watch_mm = cfg.watch_mm
         self.watch_steps = cfg.watch_s * 1000 // cfg.period_ms
         self.follow_mm = cfg.follow_mm
+        self.hold_mm = cfg.follow_mm + (cfg.follow_mm >> 1)  # boundary held within [mm]
         self.keep_seen = cfg.seen_follow           # 1: the seen grid's frontier stays on
         self.away_mm = cfg.loop_away_mm
         self.close_mm = cfg.loop_close_mm
@@ -95,6 +96,9 @@ class Escape:
         self.f_mm = 0                              # FOLLOW: travel in this episode [mm]
         self.f_steps = 0
         self.away = 0                              # 1: gone more than away_mm from (sx, sy)
+        self.held = 0                              # 1: the boundary was reached (the
+        #                                            loop's start point is set there)
+        self.c_mm = _LOST_MM                       # heading(): rim to the point followed [mm]
         self.second = 0                            # 1: the second round
         self.best = _NONE                          # best lv of the first round
         self.target = 0                            # lv to reach to leave
@@ -139,6 +143,8 @@ class Escape:
         self.f_mm = 0
         self.f_steps = 0
         self.away = 0
+        self.held = 0
+        self.c_mm = _LOST_MM
         self.second = 0
         self.turned = 0
         self.on_wall = 0
@@ -187,6 +193,13 @@ class Escape:
         # FOLLOW
         self.f_mm += d
         self.f_steps += 1
+        if not self.held and self.c_mm <= self.hold_mm:
+            # the loop starts where the boundary is first held, not where the episode began
+            # (that may lie off the path round the obstacle: the loop would never close)
+            self.held = 1
+            self.sx = x_mm
+            self.sy = y_mm
+            self.away = 0
         if self.on_wall and not self.turned:
             # the boundary goes on along a known wall: the other way round the obstacle
             # is the one that can lead past it (once per episode)
@@ -293,6 +306,7 @@ class Escape:
                 qy = ay
         R = guard.R
         c = isqrt(best) - R if best >= 0 else _LOST_MM
+        self.c_mm = c
         self.on_wall = 0
         w = 2 * self.follow_mm
         if c < w:

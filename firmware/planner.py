@@ -498,8 +498,9 @@ class Planner:
             if mem.unknown and absmax(xm - self.seen_x, ym - self.seen_y) >= c.seen_after_mm \
                     and mem.near_point(xm, ym, c.seen_near_mm):
                 mem.nf = sn.frontier(xm, ym, R, c.seen_look_mm, mem.fx, mem.fy)
-                if c.seen_local_mm > 0:     # (+ 50 mm: the close list's centre is a step old)
-                    mem.local_frontier(R + c.seen_look_mm + 50, c.seen_local_mm)
+                d = c.seen_follow_local_mm if self.esc.mode == FOLLOW else c.seen_local_mm
+                if d > 0:                   # (+ 50 mm: the close list's centre is a step old)
+                    mem.local_frontier(R + c.seen_look_mm + 50, d)
         mem.gather(xm, ym)
         for i in range(st.n):
             r = st.range_mm[i]

@@ -1,5 +1,7 @@
 """The progress watchdog (firmware/escape.py), stepped by hand."""
 
+import math
+
 from firmware.config import Config
 from firmware.escape import _NONE, FOLLOW, GO, WHY_WATCH, Escape
 from firmware.guard import Guard
@@ -39,3 +41,40 @@ def test_standing_where_v_is_zero_does_not_rearm_the_watchdog():
     steps = cfg.watch_s * 1000 // cfg.period_ms
     modes = [esc.update(0, 0, _NONE, 0, mem, g, 0, 0, 1 << 14, 0) for _ in range(steps + 3)]
     assert modes[-1] == FOLLOW and esc.why == WHY_WATCH
+
+
+def _bam(rad):
+    return round(rad * 65536 / (2 * math.pi)) & 0xFFFF
+
+
+def test_a_loop_closes_where_the_boundary_was_first_held():
+    # FOLLOW begins 1.1 m short of the path round a circle (the watchdog fired before the
+    # AGV got there): the loop's start is where the boundary is first held, so one round
+    # closes it (from the episode's start it would never come back within loop_close_mm)
+    cfg, mem, g, esc = _parts()
+    g.x0, g.y0, g.x1, g.y1 = -5000, -5000, 10000, 5000     # walls far away, no door
+    cx, rad = 2000, 450
+    for k in range(56):
+        a = 2 * math.pi * k / 56
+        mem.add(cx + round(rad * math.cos(a)), round(rad * math.sin(a)))
+    steps = cfg.watch_s * 1000 // cfg.period_ms
+    for _ in range(steps + 2):
+        mem.gather(0, 0)
+        esc.update(0, 0, -100_000, 0, mem, g, 0, 0, 1 << 14, 0)
+    assert esc.mode == FOLLOW and esc.side == -1           # the obstacle on the right
+    orbit = rad + cfg.radius_mm + cfg.follow_mm            # the follower's path [mm]
+    path = [(x, 0, 0.0) for x in range(0, cx - orbit, 20)]
+    n = round(2 * math.pi * orbit / 20)
+    path += [(cx - round(orbit * math.cos(2 * math.pi * k / n)),
+              round(orbit * math.sin(2 * math.pi * k / n)), math.pi / 2 - 2 * math.pi * k / n)
+             for k in range(round(1.3 * n))]
+    rounds = []
+    for x, y, th in path:
+        mem.gather(x, y)
+        esc.update(x, y, -100_000, 0, mem, g, _bam(th), _bam(th), 1 << 14, 0)
+        esc.heading(mem, g, _bam(th), _bam(th))
+        rounds.append(esc.second)
+    first = len(path) - round(1.3 * n)                    # the first step on the circle
+    assert rounds[first + n // 2] == 0                     # half way round: still round one
+    assert rounds[-1] == 1 and esc.loops == 1 and not esc.give_up
+    assert rounds.index(1) < first + n + n // 8            # closed within an eighth of a turn
