@@ -104,11 +104,18 @@ class Config:
         self.follow_mm = 200            # clearance kept while following [mm]
         self.follow_speed_mm_s = 250    # [mm/s]
         self.follow_look_mm = 300       # sweep horizon while following [mm]
+        self.follow_gap = 1             # 1: where half of follow_mm cannot be kept (a gap
+        #                                 narrower than 2 R + follow_mm), a steering that
+        #                                 loses at most 20 mm of the clearance now (and keeps
+        #                                 guard_margin_mm) is taken; 0: the guard's legs
         self.loop_away_mm = 600         # a loop closes back within loop_close_mm of its start
         self.loop_close_mm = 300        # after going more than loop_away_mm from it [mm]
         self.max_follow_mm = 60000      # longest boundary-following episode [mm]
         self.max_follow_s = 400         # [s]
         self.max_loops = 3              # closed loops per leg before it is unreachable
+        self.stuck_s = 15               # following, no headway (the AGV stays within
+        self.stuck_mm = 300             # stuck_mm, box, for stuck_s): a dead end; the first
+        #                                 turns round, the next ends the round [s], [mm]; 0 s: off
         self.period_ms = 20
         # supervision of the other nodes (docs/can-bus.md): their heartbeats, E2E-checked
         self.hb_timeout_periods = 5     # a node is lost after this many SYNCs without a valid

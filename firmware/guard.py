@@ -34,6 +34,7 @@ _DS_MM = const(25)             # sample step of front-wheel travel [mm]
 _FAR = const(1000)             # clearances are computed up to this [mm]
 _BAM_PER_RAD = const(10430)    # 65536 / (2 pi)
 _STEPS = const(8)              # steering candidates per side (max_steer / _STEPS apart)
+_GAP_SLACK = const(20)         # follow: in a narrow gap, a sweep may lose this [mm]
 _TURN_BAM = const(8192)        # a heading error beyond 45 deg is turned in one sense
 _SETTLE_BAM = const(2731)      # a fallback leg starts once the wheel is within 15 deg
 _COMMIT_MM = const(150)        # a fallback command is kept this far while it stays safe:
@@ -48,6 +49,8 @@ class Guard:
         self.off = cfg.offset_mm
         self.margin = cfg.guard_margin_mm
         self.follow_mm = cfg.follow_mm
+        self.follow_gap = cfg.follow_gap               # 1: follow's clearance rule gives
+        #                                                way in a narrow gap
         self.min_speed = cfg.min_speed_mm_s
         self.back_speed = cfg.back_speed_mm_s
         self.max_steer = cdeg_to_bam(cfg.max_steer_cdeg)             # [BAM]
@@ -340,6 +343,12 @@ class Guard:
         s0 = ms if s0 > ms else (-ms if s0 < -ms else s0)
         step = ms // _STEPS
         need = self.follow_mm >> 1
+        if self.follow_gap and self.now_mm < need + _GAP_SLACK:
+            # a gap narrower than 2 R + follow_mm: keep what there is, less a little, and
+            # the margin (the centre line of a narrow passage clears both sides by less)
+            need = self.now_mm - _GAP_SLACK
+            if need < self.margin:
+                need = self.margin
         s = s0
         for k in range(2 * _STEPS + 1):
             if k > 0:
