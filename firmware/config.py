@@ -113,9 +113,6 @@ class Config:
         self.max_follow_mm = 60000      # longest boundary-following episode [mm]
         self.max_follow_s = 400         # [s]
         self.max_loops = 3              # closed loops per leg before it is unreachable
-        self.stuck_s = 15               # following, no headway (the AGV stays within
-        self.stuck_mm = 300             # stuck_mm, box, for stuck_s): a dead end; the first
-        #                                 turns round, the next ends the round [s], [mm]; 0 s: off
         self.period_ms = 20
         # supervision of the other nodes (docs/can-bus.md): their heartbeats, E2E-checked
         self.hb_timeout_periods = 5     # a node is lost after this many SYNCs without a valid

@@ -67,9 +67,6 @@ class Escape:
         self.watch_steps = cfg.watch_s * 1000 // cfg.period_ms
         self.follow_mm = cfg.follow_mm
         self.hold_mm = cfg.follow_mm + (cfg.follow_mm >> 1)  # boundary held within [mm]
-        self.stuck_mm = cfg.stuck_mm
-        self.stuck_steps = cfg.stuck_s * 1000 // cfg.period_ms
-        self.dead_ends = 0                         # no-headway events in this order
         self.keep_seen = cfg.seen_follow           # 1: the seen grid's frontier stays on
         self.away_mm = cfg.loop_away_mm
         self.close_mm = cfg.loop_close_mm
@@ -102,9 +99,6 @@ class Escape:
         self.held = 0                              # 1: the boundary was reached (the
         #                                            loop's start point is set there)
         self.c_mm = _LOST_MM                       # heading(): rim to the point followed [mm]
-        self.ax = 0                                # FOLLOW: no headway since here [mm]
-        self.ay = 0
-        self.a_steps = 0
         self.second = 0                            # 1: the second round
         self.best = _NONE                          # best lv of the first round
         self.target = 0                            # lv to reach to leave
@@ -151,9 +145,6 @@ class Escape:
         self.away = 0
         self.held = 0
         self.c_mm = _LOST_MM
-        self.ax = x_mm                             # no-headway anchor [mm]
-        self.ay = y_mm
-        self.a_steps = 0
         self.second = 0
         self.turned = 0
         self.on_wall = 0
@@ -209,29 +200,15 @@ class Escape:
             self.sx = x_mm
             self.sy = y_mm
             self.away = 0
-        dead = 0
-        if self.stuck_steps > 0:
-            if absmax(x_mm - self.ax, y_mm - self.ay) > self.stuck_mm:
-                self.ax = x_mm
-                self.ay = y_mm
-                self.a_steps = 0
-            else:
-                self.a_steps += 1
-                if self.a_steps > self.stuck_steps:
-                    # no headway: a wedge, a gap too narrow, the body against a wall
-                    dead = 1
-                    self.a_steps = 0
-                    self.dead_ends += 1
-        if (self.on_wall or dead) and not self.turned:
-            # the boundary goes on along a known wall, or leads nowhere: the other way
-            # round the obstacle is the one that can lead past it (once per episode)
+        if self.on_wall and not self.turned:
+            # the boundary goes on along a known wall: the other way round the obstacle
+            # is the one that can lead past it (once per episode)
             self.turned = 1
             self.on_wall = 0
             self.side = -self.side
             self.sx = x_mm
             self.sy = y_mm
             self.away = 0
-            dead = 0
         if not self.second and lv > self.best:
             self.best = lv
         if lv >= self.target and self._free(guard, th_bam, want_bam, gx, gy, mem):
@@ -247,15 +224,10 @@ class Escape:
         if far > self.away_mm:
             self.away = 1
         closed = self.away and far < self.close_mm
-        if closed or dead or self.f_mm > self.max_follow_mm \
-                or self.f_steps > self.max_follow_steps:
+        if closed or self.f_mm > self.max_follow_mm or self.f_steps > self.max_follow_steps:
             if self.second or self.loops >= self.max_loops:
                 self.give_up = 1
                 return FOLLOW
-            if dead:
-                # a dead end both ways: this boundary runs from wall to wall (or wedge to
-                # wedge); the second round goes back along it, to the best point of the first
-                self.side = -self.side
             self.loops += 1
             self.second = 1
             self.away = 0

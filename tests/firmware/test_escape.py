@@ -79,29 +79,3 @@ def test_a_loop_closes_where_the_boundary_was_first_held():
     assert rounds[-1] == 1 and esc.loops == 1 and not esc.give_up
     assert rounds.index(1) < first + n + n // 8            # closed within an eighth of a turn
 
-
-def test_no_headway_turns_round_then_goes_back_in_a_second_round():
-    # a wedge: following, the AGV stays within stuck_mm for stuck_s. The first time it
-    # follows the other way; the second, the round ends and the second round goes back
-    cfg, mem, g, esc = _parts()
-    g.x0, g.y0, g.x1, g.y1 = -5000, -5000, 5000, 5000
-    for k in range(10):
-        mem.add(-200 + 50 * k, 450)                        # a face 450 mm to the left
-    steps = cfg.watch_s * 1000 // cfg.period_ms
-    for _ in range(steps + 2):
-        mem.gather(0, 0)
-        esc.update(0, 0, -100_000, 0, mem, g, 0, 0, 1 << 14, 0)
-    assert esc.mode == FOLLOW
-    side = esc.side
-    stuck = cfg.stuck_s * 1000 // cfg.period_ms
-    sides, rounds = [], []
-    for k in range(2 * stuck + 10):
-        x = (k % 20) * 10                                  # creeping to and fro: 0.2 m
-        mem.gather(x, 0)
-        esc.update(x, 0, -100_000, 0, mem, g, 0, 0, 1 << 14, 0)
-        esc.heading(mem, g, 0, 0)
-        sides.append(esc.side)
-        rounds.append(esc.second)
-    assert sides[stuck - 5] == side and sides[stuck + 5] == -side and rounds[stuck + 5] == 0
-    assert sides[-1] == side and rounds[-1] == 1 and esc.loops == 1 and not esc.give_up
-    assert esc.dead_ends == 2

@@ -49,3 +49,30 @@ def test_a_fallback_leg_starts_once_the_wheel_is_there_instead_of_swinging_it_ba
     assert g.speed != 0, commands[-6:]          # a leg is under way
     assert g.safe(g.sweep(TH, g.steer, g.speed, g.horizon_mm(g.speed)))
     assert len(set(commands)) <= 2              # not back and forth between legs
+
+
+def _gap_guard(follow_gap):
+    # a straight passage 670 mm wide (the points of its two faces), the AGV on its centre
+    # line heading along it: 85 mm each side, less than half of follow_mm
+    cfg = Config()
+    cfg.follow_gap = follow_gap
+    mem = Memory(cfg.memory_points, 160, cfg.memory_spacing_mm, 1200)
+    pts = [(x, s * 335) for x in range(-400, 801, 50) for s in (1, -1)]
+    for k, (x, y) in enumerate(pts):
+        mem.qx[k] = x
+        mem.qy[k] = y
+    mem.nq = mem.v0 = mem.v1 = len(pts)
+    mem.cx, mem.cy = 5000, 5000
+    g = Guard(cfg, mem)
+    g.x0, g.y0, g.x1, g.y1 = 250, 250, 20000, 20000
+    return cfg, g
+
+
+def test_boundary_following_drives_through_a_gap_narrower_than_its_clearance():
+    cfg, g = _gap_guard(1)
+    kept = g.follow(0, 0, 1, cfg.follow_speed_mm_s, cfg.follow_look_mm, cfg.steer_gain_q8)
+    assert kept == 1 and g.speed == cfg.follow_speed_mm_s
+    assert g.sweep(0, g.steer, g.speed, cfg.follow_look_mm) >= cfg.guard_margin_mm
+    cfg, g = _gap_guard(0)                      # the rule off: the guard's creeping legs
+    kept = g.follow(0, 0, 1, cfg.follow_speed_mm_s, cfg.follow_look_mm, cfg.steer_gain_q8)
+    assert kept == 0 and g.speed < cfg.follow_speed_mm_s
