@@ -79,8 +79,10 @@ class Config:
         #                                 the unseen cell (box) [mm]; 0: everywhere
         self.seen_follow = 1            # 1: the frontier is kept in boundary following
         #                                 (0: given up with the ring; docs/bench.md 6)
-        self.seen_follow_local_mm = 300  # ... there only where a remembered point is this
+        self.seen_follow_local_mm = 500  # ... there only where a remembered point is this
         #                                 near the unseen cell (box) [mm]; 0: everywhere
+        #                                 (following turns round an obstacle's end, where
+        #                                 its unseen part lies: docs/bench.md 6)
         self.seen_give_ms = 0           # the guard stopped this long with no safe leg and
         #                                 the frontier held: given up for the room [ms];
         #                                 0: never (docs/bench.md section 6)
