@@ -31,3 +31,26 @@ def test_round_a_box_whose_face_the_fan_never_saw_without_touching_it():
     (o,) = run_scenario(scn).orders
     assert o.reached, o
     assert o.collisions == 0 and o.min_clearance_m > 0.0, o
+
+
+# the suite's box-369 (scenario 362): following the west face of a tilted box south, past
+# the last point the fan had found on it; with the frontier held only within 300 mm of a
+# remembered point while following, the left flank met the box's south-west corner, 46 cm
+# past that point (0.5 mm deep). Boundary following holds it within seen_follow_local_mm.
+ROOM_369 = parse_floorplan({
+    "name": "box-369", "rooms": [{"id": "room", "x": 0.0, "y": 0.0, "length": 6.98,
+                                  "width": 5.54}],
+    "doors": [{"id": "door", "rooms": ["room"], "x": 6.98, "y": 2.19, "width": 1.48}]},
+    "box-369")
+BOXES_369 = (Polygon(((5.187, 2.376), (5.455, 2.294), (5.616, 2.819), (5.348, 2.902))),
+             Polygon(((5.013, 1.378), (4.775, 2.224), (3.991, 2.003), (4.229, 1.157))),
+             Polygon(((3.942, 2.876), (4.926, 3.406), (4.607, 3.998), (3.623, 3.469))))
+
+
+def test_following_a_face_past_its_last_seen_point_does_not_touch_its_corner():
+    scn = Scenario("box-369", "box-369.toml", ROOM_369, Start("room", 2.661, 3.439, -85.5),
+                   (DoorOrder("door"),), BOXES_369,
+                   SimSettings(seed=369, time_limit_s=93.0, sensor_noise_m=0.005))
+    (o,) = run_scenario(scn).orders
+    assert o.reached, o
+    assert o.collisions == 0 and o.min_clearance_m > 0.0, o
