@@ -11,24 +11,35 @@ from host.floorplan import parse_floorplan
 from sim.runner import run_scenario
 from sim.scenario import DoorOrder, Polygon, Scenario, SimSettings, Start
 
+
+def _room(name, length, width, door_y, door_width):
+    """One room with its door on the east wall, as the suite builds them [m]."""
+    return parse_floorplan({
+        "name": name, "rooms": [{"id": "room", "x": 0.0, "y": 0.0, "length": length,
+                                 "width": width}],
+        "doors": [{"id": "door", "rooms": ["room"], "x": length, "y": door_y,
+                   "width": door_width}]}, name)
+
+
+def _reach(name, room, start, boxes, seed, limit_s):
+    """Run a door order from start (x, y, heading [m, deg]) -> the order's result."""
+    scn = Scenario(name, name + ".toml", room, Start("room", *start), (DoorOrder("door"),),
+                   boxes, SimSettings(seed=seed, time_limit_s=limit_s, sensor_noise_m=0.005))
+    (o,) = run_scenario(scn).orders
+    return o
+
+
 # the suite's box-399 (bengala bench --seed 7, scenario 392): put down facing west, the
 # door east; the AGV goes round a 0.65 m x 1.35 m box below it and turns north-east past its
 # south-east corner. Before the grid it touched the box's south face, never inside the fan,
 # 6.4 cm deep.
-ROOM = parse_floorplan({
-    "name": "box-399", "rooms": [{"id": "room", "x": 0.0, "y": 0.0, "length": 5.4,
-                                  "width": 3.36}],
-    "doors": [{"id": "door", "rooms": ["room"], "x": 5.4, "y": 2.07, "width": 1.28}]},
-    "box-399")
+ROOM = _room("box-399", 5.4, 3.36, 2.07, 1.28)
 BOXES = (Polygon(((2.421, 2.154), (3.068, 2.105), (3.087, 2.353), (2.44, 2.402))),
          Polygon(((1.639, 0.847), (2.284, 0.876), (2.224, 2.215), (1.579, 2.186))))
 
 
 def test_round_a_box_whose_face_the_fan_never_saw_without_touching_it():
-    scn = Scenario("box-399", "box-399.toml", ROOM, Start("room", 0.668, 2.413, 170.8),
-                   (DoorOrder("door"),), BOXES,
-                   SimSettings(seed=399, time_limit_s=90.0, sensor_noise_m=0.005))
-    (o,) = run_scenario(scn).orders
+    o = _reach("box-399", ROOM, (0.668, 2.413, 170.8), BOXES, 399, 90.0)
     assert o.reached, o
     assert o.collisions == 0 and o.min_clearance_m > 0.0, o
 
@@ -37,20 +48,13 @@ def test_round_a_box_whose_face_the_fan_never_saw_without_touching_it():
 # the last point the fan had found on it; with the frontier held only within 300 mm of a
 # remembered point while following, the left flank met the box's south-west corner, 46 cm
 # past that point (0.5 mm deep). Boundary following holds it within seen_follow_local_mm.
-ROOM_369 = parse_floorplan({
-    "name": "box-369", "rooms": [{"id": "room", "x": 0.0, "y": 0.0, "length": 6.98,
-                                  "width": 5.54}],
-    "doors": [{"id": "door", "rooms": ["room"], "x": 6.98, "y": 2.19, "width": 1.48}]},
-    "box-369")
+ROOM_369 = _room("box-369", 6.98, 5.54, 2.19, 1.48)
 BOXES_369 = (Polygon(((5.187, 2.376), (5.455, 2.294), (5.616, 2.819), (5.348, 2.902))),
              Polygon(((5.013, 1.378), (4.775, 2.224), (3.991, 2.003), (4.229, 1.157))),
              Polygon(((3.942, 2.876), (4.926, 3.406), (4.607, 3.998), (3.623, 3.469))))
 
 
 def test_following_a_face_past_its_last_seen_point_does_not_touch_its_corner():
-    scn = Scenario("box-369", "box-369.toml", ROOM_369, Start("room", 2.661, 3.439, -85.5),
-                   (DoorOrder("door"),), BOXES_369,
-                   SimSettings(seed=369, time_limit_s=93.0, sensor_noise_m=0.005))
-    (o,) = run_scenario(scn).orders
+    o = _reach("box-369", ROOM_369, (2.661, 3.439, -85.5), BOXES_369, 369, 93.0)
     assert o.reached, o
     assert o.collisions == 0 and o.min_clearance_m > 0.0, o
