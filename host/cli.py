@@ -496,11 +496,12 @@ def _cmd_bus(a: argparse.Namespace) -> int:
         # "listening" line, which tells a client it may connect (or signal)
         signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        hub.bind()
-    except OSError as e:
-        raise UsageError(f"--host {a.host} --port {a.port}: cannot listen: "
-                         f"{e.strerror or e}") from None
-    try:
+        try:
+            hub.bind()
+        except OSError as e:
+            raise UsageError(f"--host {a.host} --port {a.port}: cannot listen: "
+                             f"{e.strerror or e}") from None
+        # (one try for both: a Ctrl-C just after the "listening" line stops it too)
         hub.serve_forever()
     except KeyboardInterrupt:
         pass

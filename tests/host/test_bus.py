@@ -398,6 +398,26 @@ def test_ctrl_c_stops_the_bus_started_as_a_background_job() -> None:
         p.wait()
 
 
+def test_ctrl_c_right_after_the_listening_line_stops_the_bus(monkeypatch, capsys) -> None:
+    # the line tells a client it may connect, or signal: a Ctrl-C that comes before the
+    # loop has begun is a normal stop too (the clean-clone CI once caught that window)
+    import host.bus
+    from host.cli import main
+
+    bind = host.bus.Hub.bind
+
+    def bind_then_ctrl_c(self):
+        bind(self)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(host.bus.Hub, "bind", bind_then_ctrl_c)
+    monkeypatch.setattr(signal, "signal", lambda *_: None)     # leave pytest's handlers
+    assert main(["bus", "--port", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "socketcand hub on" in out
+    assert "bengala bus: stopped; 0 clients served, 0 frames forwarded" in out
+
+
 def test_bengala_bus_serves_until_ctrl_c_and_says_who_came(tmp_path: Path) -> None:
     p = _start_bus("--port", "0")
     try:
