@@ -106,10 +106,11 @@ class Config:
         self.follow_mm = 200            # clearance kept while following [mm]
         self.follow_speed_mm_s = 250    # [mm/s]
         self.follow_look_mm = 300       # sweep horizon while following [mm]
-        self.follow_gap = 1             # 1: where half of follow_mm cannot be kept (a gap
-        #                                 narrower than 2 R + follow_mm), a steering that
-        #                                 loses at most 20 mm of the clearance now (and keeps
-        #                                 guard_margin_mm) is taken; 0: the guard's legs
+        self.follow_gap = 1             # 1: where the clearance now is under half of
+        #                                 follow_mm + 20 mm (a passage narrower than 2 R +
+        #                                 follow_mm + 40 mm), a steering that loses at most
+        #                                 20 mm of it (and keeps guard_margin_mm) is taken;
+        #                                 0: the guard's legs
         self.loop_away_mm = 600         # a loop closes back within loop_close_mm of its start
         self.loop_close_mm = 300        # after going more than loop_away_mm from it [mm]
         self.max_follow_mm = 60000      # longest boundary-following episode [mm]

@@ -344,8 +344,8 @@ class Guard:
         step = ms // _STEPS
         need = self.follow_mm >> 1
         if self.follow_gap and self.now_mm < need + _GAP_SLACK:
-            # a gap narrower than 2 R + follow_mm: keep what there is, less a little, and
-            # the margin (the centre line of a narrow passage clears both sides by less)
+            # a passage narrower than 2 R + follow_mm + 2 _GAP_SLACK: keep what there is,
+            # less a little, and the margin (its centre line clears both sides by less)
             need = self.now_mm - _GAP_SLACK
             if need < self.margin:
                 need = self.margin
