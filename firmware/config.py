@@ -116,6 +116,18 @@ class Config:
         self.max_follow_mm = 60000      # longest boundary-following episode [mm]
         self.max_follow_s = 400         # [s]
         self.max_loops = 3              # closed loops per leg before it is unreachable
+        # the wave (firmware/wave.py): in FOLLOW the AGV drives down a wavefront planned
+        # over every point remembered in the room, where it reaches the AGV (boundary
+        # following where it does not)
+        self.wave = 1                   # 0: off (boundary following alone)
+        self.wave_cells = 6000          # nodes at most (5 bytes each)
+        self.wave_tight_mm = 150        # a node whose rim comes this close to a point or a
+        #                                 wall costs _TIGHT (firmware/wave.py) [mm]
+        self.wave_block_mm = 30         # ... this close: blocked [mm]
+        self.wave_drive = 0             # 0: steered like the field (Control.steer_to, the
+        #                                 guard's legs, no reflex); 1: like boundary
+        #                                 following (Guard.follow)
+        self.wave_stay = 0              # 1: once on the wave, stay on it to the leg's end
         self.period_ms = 20
         # supervision of the other nodes (docs/can-bus.md): their heartbeats, E2E-checked
         self.hb_timeout_periods = 5     # a node is lost after this many SYNCs without a valid

@@ -76,6 +76,7 @@ class Escape:
         self.gain_q8 = cfg.steer_gain_q8
         self.follow_speed = cfg.follow_speed_mm_s
         self.look_mm = cfg.follow_look_mm
+        self.stay = cfg.wave_stay
         self.episodes = 0                          # FOLLOW episodes in this order
         self.reset()
 
@@ -111,6 +112,8 @@ class Escape:
         self.lx = 0                                # last position [mm]
         self.ly = 0
         self.started = 0
+        self.waved = 0                             # 1: the planner drove down the wave
+        #                                            (firmware/wave.py) in the last step
 
     def _travel(self, x_mm, y_mm):
         if not self.started:
@@ -211,6 +214,8 @@ class Escape:
             self.away = 0
         if not self.second and lv > self.best:
             self.best = lv
+        if self.waved and self.stay:
+            return FOLLOW                          # (the wave leads to the target)
         if lv >= self.target and self._free(guard, th_bam, want_bam, gx, gy, mem):
             if self.second:
                 self.strict = 1
@@ -223,7 +228,7 @@ class Escape:
             far = isqrt(ex * ex + ey * ey)
         if far > self.away_mm:
             self.away = 1
-        closed = self.away and far < self.close_mm
+        closed = self.away and far < self.close_mm and not self.waved
         if closed or self.f_mm > self.max_follow_mm or self.f_steps > self.max_follow_steps:
             if self.second or self.loops >= self.max_loops:
                 self.give_up = 1

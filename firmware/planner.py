@@ -50,6 +50,7 @@ from firmware.fixmath import absmax, atan2_bam, cos_q14, isqrt, nshift, sin_q14,
 from firmware.recall import Recall
 from firmware.seen import Seen
 from firmware.stick import Stick
+from firmware.wave import Wave
 from shared import protocol as P
 from shared.doorgraph import route as find_route
 
@@ -88,6 +89,8 @@ class Planner:
         self.seen = Seen(cfg.seen_bytes, cfg.seen_cell_mm) if cfg.seen_cell_mm > 0 else None
         self.guard = Guard(cfg, self.mem)
         self.esc = Escape(cfg)
+        self.wave = Wave(cfg.wave_cells, cfg.radius_mm, cfg.wave_tight_mm,
+                         cfg.wave_block_mm) if cfg.wave else None
         self.recall = Recall(len(image.rooms), cfg)     # obstacle memory across trips
         self.odo = Odometry(cfg)
         self.ctl = Control(cfg)
@@ -284,6 +287,12 @@ class Planner:
         self.field.plain = 0
         self.guard.set_room(self.field.tab)
         self._seen_room(rx, ry, rl, rw)
+        wv = self.wave
+        if wv is not None:
+            wv.set_room(self.guard, self.goal_x_um // 1000, self.goal_y_um // 1000)
+            m = self.mem
+            for i in range(m.n):
+                wv.mark(m.px[i], m.py[i])
         tol = self.cfg.wall_tol_mm
         self.stick.set_walls((rx + tol) * 1000, (ry + tol) * 1000, (rx + rl - tol) * 1000,
                              (ry + rw - tol) * 1000)
@@ -512,7 +521,8 @@ class Planner:
                     # from the rim to there; remember it on the rim
                     px = xm + (px - xm) * R // (R + r)
                     py = ym + (py - ym) * R // (R + r)
-                mem.add(px, py)
+                if mem.add(px, py) and self.wave is not None:
+                    self.wave.mark(px, py)
 
     def _seen_stop(self, speed_mm_s):
         """The guard found no safe leg while unseen space is held: after seen_give_ms of
@@ -608,6 +618,20 @@ class Planner:
             if self.state != P.STATE_DRIVING:
                 self.ctl.stop()
                 return P.MODE_STOP
+            wv = self.wave
+            esc.waved = 0
+            if follow and wv is not None and wv.heading(x // 1000, y // 1000):
+                # the wave reaches the AGV: drive down it
+                esc.waved = 1
+                if self.cfg.wave_drive:
+                    self.backing = 0
+                    g.follow(th, wv.bam, esc.side, self.cfg.follow_speed_mm_s,
+                             self.cfg.follow_look_mm, self.cfg.steer_gain_q8)
+                    self.ctl.speed_mm_s = g.speed
+                    self.ctl.steer_cdeg = bam_to_cdeg(g.steer)
+                    return P.MODE_DRIVE
+                self.want_bam = wv.bam
+                follow = 0
             if follow:
                 self.backing = 0
                 g.follow(th, esc.heading(self.mem, g, th, self.want_bam), esc.side,
@@ -616,7 +640,10 @@ class Planner:
                 self.ctl.speed_mm_s = g.speed
                 self.ctl.steer_cdeg = bam_to_cdeg(g.steer)
                 return P.MODE_DRIVE
-            self._reflex(st.front_mm, x, y)
+            if esc.waved:
+                self.backing = 0            # (the guard's legs turn it on the spot)
+            else:
+                self._reflex(st.front_mm, x, y)
             if self._reverse_to_goal(gd, th):
                 pass
             elif self.backing:

@@ -1,0 +1,361 @@
+"""A wavefront over the room's remembered obstacles: the escape's way out of a trap.
+
+Boundary following (firmware/escape.py) knows only the obstacle beside it. It can choose
+the wrong side, wedge itself between an obstacle and a wall, or run round clutter until the
+time limit. The wave plans with everything the stick has found in the room so far and takes
+the space it has not seen for free (it is looked at on the way, and a new point plans
+again), so each plan is the shortest way to the target under what is known.
+
+The grid is the room's configuration rectangle (guard.x0..x1, y0..y1: where the centre may
+go, building frame [mm]) in nodes ``cell`` apart, at most ``cap`` of them (the cell grows by
+10 mm from 100 mm until the room fits). Each node has a class:
+
+* 2, blocked: the rim would come within ``block_mm`` of an obstacle point or a wall;
+* 1, tight: within ``tight_mm`` (a passage the AGV fits through with little room);
+* 0, free.
+
+The walls are marked when the room is set (the door's span is open); an obstacle point
+marks its disk when it is remembered. ``plan`` runs Dijkstra from the target's nodes (the
+door's span on its edge of the rectangle, or the goal point's node) over the 4-neighbour
+grid: a free node costs 1, a tight one ``_TIGHT``. With two costs it needs no heap: the
+pushes at cost 1 and at cost _TIGHT each come in order of distance, so two FIFO queues,
+one filling the array from the front and one from the back, pop in order (a node is pushed
+once, so they never meet). ``heading`` walks down the distances from the AGV's node and
+aims at the farthest node of that walk the centre reaches in a straight line over nodes
+that are not blocked.
+
+Units: positions [mm] (Q0); distances in steps (1 per free node, < 2**16). Nothing
+allocates after ``__init__``.
+"""
+
+from array import array
+
+from firmware.fixmath import atan2_bam
+
+try:
+    from micropython import const
+except ImportError:
+    def const(x):
+        return x
+
+_FAR = const(0xFFFF)           # distance of a node the wave did not reach
+_STRAIGHT = const(2)           # cost of a step to a free node: straight, diagonal (2 : 3 ~
+_DIAGONAL = const(3)           # 1 : sqrt 2, the octile distance, within 8 % of the line)
+_TIGHT = const(8)              # a tight node costs this many times more
+# the 8 neighbours: 4 straight, then 4 diagonal
+_DI = (1, -1, 0, 0, 1, -1, 1, -1)
+_DJ = (0, 0, 1, -1, 1, 1, -1, -1)
+_CELL0 = const(100)            # the smallest node spacing [mm]
+_AHEAD = const(8)              # nodes walked down the distances for the aim point
+_LOCAL = const(3)              # the AGV's node unreached: reached nodes looked for within
+#                                this many nodes (box)
+
+
+class Wave:
+    """:param cap: nodes at most; :param radius_mm: the body radius R [mm]
+    :param tight_mm: rim clearance under which a node is tight [mm]
+    :param block_mm: rim clearance under which a node is blocked [mm]"""
+
+    def __init__(self, cap, radius_mm, tight_mm, block_mm):
+        self.cap = cap
+        self.cls = bytearray(cap)
+        self.dist = array('H', bytes(2 * cap))
+        self.q = array('H', bytes(4 * cap))       # the four queues (2 pushes a node)
+        self.hd = [0, 0, 0, 0]                    # their heads and tails in q
+        self.tl = [0, 0, 0, 0]
+        self.cost = (_STRAIGHT, _DIAGONAL, _TIGHT * _STRAIGHT, _TIGHT * _DIAGONAL)
+        self.R = radius_mm
+        self.tight = tight_mm
+        self.block = block_mm
+        self.cell = _CELL0
+        self.x0 = 0                    # node (0, 0), building frame [mm]
+        self.y0 = 0
+        self.x1 = 0                    # the rectangle's far corner [mm]
+        self.y1 = 0
+        self.nx = 0
+        self.ny = 0
+        self.side = -1                 # the door's edge (guard.door_side), -1: a goal point
+        self.lo = 0                    # ... its span along that edge [mm from x0 or y0]
+        self.hi = 0
+        self.gx = 0                    # the goal point [mm] (side -1)
+        self.gy = 0
+        self.dirty = 1                 # 1: a node changed class since the last plan
+        self.ok = 0                    # 1: the last plan reached a node
+        self.plans = 0                 # plans made (diagnostics)
+        self.ax = 0                    # heading(): the aim point [mm]
+        self.ay = 0
+        self.bam = 0                   # heading(): the heading to it [BAM]
+
+    def set_room(self, g, gx_mm, gy_mm):
+        """A new grid over the guard's configuration rectangle and door (g: firmware/guard.py
+        after set_room); the target is that door, or the goal point (gx, gy) [mm] when the
+        guard has no door (door_side < 0)."""
+        lx = g.x1 - g.x0
+        ly = g.y1 - g.y0
+        c = _CELL0
+        while (lx // c + 1) * (ly // c + 1) > self.cap:
+            c += 10
+        self.cell = c
+        self.x0 = g.x0
+        self.y0 = g.y0
+        self.x1 = g.x1
+        self.y1 = g.y1
+        self.nx = lx // c + 1
+        self.ny = ly // c + 1
+        self.side = g.door_side
+        self.lo = g.door_lo
+        self.hi = g.door_hi
+        self.gx = gx_mm
+        self.gy = gy_mm
+        self.dirty = 1
+        self.ok = 0
+        nx = self.nx
+        cls = self.cls
+        b = self.block
+        t = self.tight
+        s = self.side
+        for j in range(self.ny):
+            a = j * c                                   # along the east and west edges
+            for i in range(nx):
+                w = 1 << 20
+                d = lx - i * c                          # east (side 0)
+                if d < w and not (s == 0 and a >= self.lo and a <= self.hi):
+                    w = d
+                d = i * c                               # west (1)
+                if d < w and not (s == 1 and a >= self.lo and a <= self.hi):
+                    w = d
+                d = ly - a                              # north (2)
+                if d < w and not (s == 2 and i * c >= self.lo and i * c <= self.hi):
+                    w = d
+                d = a                                   # south (3)
+                if d < w and not (s == 3 and i * c >= self.lo and i * c <= self.hi):
+                    w = d
+                cls[j * nx + i] = 2 if w < b else (1 if w < t else 0)
+
+    def mark(self, px_mm, py_mm):
+        """An obstacle point at (px, py) [mm]: the nodes whose centre would bring the rim
+        within tight_mm of it are tight, within block_mm blocked."""
+        c = self.cell
+        rt = self.R + self.tight
+        rb = self.R + self.block
+        i0 = (px_mm - rt - self.x0) // c + 1
+        i1 = (px_mm + rt - self.x0) // c
+        j0 = (py_mm - rt - self.y0) // c + 1
+        j1 = (py_mm + rt - self.y0) // c
+        if i0 < 0:
+            i0 = 0
+        if j0 < 0:
+            j0 = 0
+        if i1 >= self.nx:
+            i1 = self.nx - 1
+        if j1 >= self.ny:
+            j1 = self.ny - 1
+        rt2 = rt * rt
+        rb2 = rb * rb
+        cls = self.cls
+        dist = self.dist
+        nx = self.nx
+        for j in range(j0, j1 + 1):
+            dy = self.y0 + j * c - py_mm
+            dy2 = dy * dy
+            for i in range(i0, i1 + 1):
+                dx = self.x0 + i * c - px_mm
+                d2 = dx * dx + dy2
+                if d2 >= rt2:
+                    continue
+                k = j * nx + i
+                v = 2 if d2 < rb2 else 1
+                if cls[k] < v:
+                    cls[k] = v
+                    if dist[k] != _FAR:
+                        self.dirty = 1
+
+    def plan(self):
+        """Distances from the target over the grid (Dijkstra with four FIFO queues)."""
+        self.plans += 1
+        self.dirty = 0
+        n = self.nx * self.ny
+        nx = self.nx
+        ny = self.ny
+        dist = self.dist
+        cls = self.cls
+        q = self.q
+        free = 0
+        for k in range(n):
+            dist[k] = _FAR
+            if cls[k] == 0:
+                free += 1
+        # the queues' regions of q: a node enters each queue at most once (its pushes come
+        # in order of distance), free nodes only the first two, tight ones the last two
+        hd = self.hd
+        tl = self.tl
+        hd[0] = 0
+        hd[1] = free
+        hd[2] = 2 * free
+        hd[3] = 2 * free + (n - free)
+        for m in range(4):
+            tl[m] = hd[m]
+        s = self.side
+        c = self.cell
+        if s < 0:
+            i = (self.gx - self.x0 + (c >> 1)) // c
+            j = (self.gy - self.y0 + (c >> 1)) // c
+            if i >= 0 and i < nx and j >= 0 and j < ny:
+                self._seed(j * nx + i)
+        elif s <= 1:
+            i = nx - 1 if s == 0 else 0
+            for j in range(ny):
+                if j * c >= self.lo and j * c <= self.hi:
+                    self._seed(j * nx + i)
+        else:
+            j = ny - 1 if s == 2 else 0
+            for i in range(nx):
+                if i * c >= self.lo and i * c <= self.hi:
+                    self._seed(j * nx + i)
+        self.ok = 1 if tl[0] + tl[2] > hd[0] + hd[2] else 0
+        cost = self.cost
+        while True:
+            # pop the nearest of the four queues' fronts
+            best = -1
+            bd = _FAR + 1
+            for m in range(4):
+                if hd[m] < tl[m]:
+                    d = dist[q[hd[m]]]
+                    if d < bd:
+                        bd = d
+                        best = m
+            if best < 0:
+                break
+            k = q[hd[best]]
+            hd[best] += 1
+            if bd > dist[k]:
+                continue                        # (pushed again since, nearer)
+            i = k % nx
+            j = k // nx
+            for m in range(8):
+                a = i + _DI[m]
+                b = j + _DJ[m]
+                if a < 0 or a >= nx or b < 0 or b >= ny:
+                    continue
+                e = b * nx + a
+                v = cls[e]
+                if v >= 2:
+                    continue
+                diag = m >= 4
+                if diag and (cls[j * nx + a] >= 2 or cls[b * nx + i] >= 2):
+                    continue                    # no corner cut between blocked nodes
+                r = (2 if v else 0) + (1 if diag else 0)
+                nd = bd + cost[r]
+                if nd < dist[e]:
+                    dist[e] = nd
+                    q[tl[r]] = e
+                    tl[r] += 1
+
+    def _seed(self, k):
+        if self.cls[k] < 2:
+            self.dist[k] = 0
+            r = 2 if self.cls[k] else 0
+            self.q[self.tl[r]] = k
+            self.tl[r] += 1
+
+    def _node(self, x_mm, y_mm):
+        """The node nearest (x, y) [mm], clamped to the grid."""
+        c = self.cell
+        i = (x_mm - self.x0 + (c >> 1)) // c
+        j = (y_mm - self.y0 + (c >> 1)) // c
+        i = 0 if i < 0 else (self.nx - 1 if i >= self.nx else i)
+        j = 0 if j < 0 else (self.ny - 1 if j >= self.ny else j)
+        return j * self.nx + i
+
+    def _line(self, x_mm, y_mm, k, top):
+        """1 when the straight line from (x, y) [mm] to node k crosses no node of a class
+        above top (sampled every half cell)."""
+        c = self.cell
+        nx = self.nx
+        tx = self.x0 + (k % nx) * c
+        ty = self.y0 + (k // nx) * c
+        dx = tx - x_mm
+        dy = ty - y_mm
+        m = (dx if dx > 0 else -dx) + (dy if dy > 0 else -dy)
+        steps = (2 * m) // c + 1
+        for s in range(1, steps + 1):
+            if self.cls[self._node(x_mm + dx * s // steps, y_mm + dy * s // steps)] > top:
+                return 0
+        return 1
+
+    def heading(self, x_mm, y_mm):
+        """The heading down the wave from the centre (x, y) [mm] -> bam [BAM], planning
+        first when a node changed. :return: 1, or 0 when the wave does not reach the AGV
+        (or it stands on its aim point)"""
+        if self.dirty:
+            self.plan()
+        if not self.ok:
+            return 0
+        dist = self.dist
+        nx = self.nx
+        k = self._node(x_mm, y_mm)
+        if dist[k] == _FAR:
+            # the centre's node is blocked (the AGV stands close to an obstacle): the best
+            # reached node near it, in a straight line
+            i0 = k % nx
+            j0 = k // nx
+            best = -1
+            for j in range(j0 - _LOCAL, j0 + _LOCAL + 1):
+                if j < 0 or j >= self.ny:
+                    continue
+                for i in range(i0 - _LOCAL, i0 + _LOCAL + 1):
+                    if i < 0 or i >= nx:
+                        continue
+                    e = j * nx + i
+                    if dist[e] != _FAR and (best < 0 or dist[e] < dist[best]) \
+                            and self._line(x_mm, y_mm, e, 1):
+                        best = e
+            if best < 0:
+                return 0
+            k = best
+        aim = k
+        ny = self.ny
+        top = self.cls[k]               # the line to the aim crosses no node tighter than
+        #                                 the walk down to it
+        for _ in range(_AHEAD):
+            if dist[k] == 0:
+                break
+            i = k % nx
+            j = k // nx
+            e = k
+            for m in range(8):
+                a = i + _DI[m]
+                b = j + _DJ[m]
+                if a >= 0 and a < nx and b >= 0 and b < ny and dist[b * nx + a] < dist[e]:
+                    e = b * nx + a
+            if e == k:
+                break
+            k = e
+            if self.cls[k] > top:
+                top = self.cls[k]
+            if self._line(x_mm, y_mm, k, top):
+                aim = k
+        c = self.cell
+        self.ax = self.x0 + (aim % nx) * c
+        self.ay = self.y0 + (aim // nx) * c
+        if dist[aim] == 0:
+            # the target's node: aim at the goal point itself, or at the door's edge (the
+            # last node may lie up to a cell short of it)
+            s = self.side
+            if s < 0:
+                self.ax = self.gx
+                self.ay = self.gy
+            elif s == 0:
+                self.ax = self.x1
+            elif s == 1:
+                self.ax = self.x0
+            elif s == 2:
+                self.ay = self.y1
+            else:
+                self.ay = self.y0
+        dx = self.ax - x_mm
+        dy = self.ay - y_mm
+        if dx == 0 and dy == 0:
+            return 0
+        self.bam = atan2_bam(dy, dx)
+        return 1
