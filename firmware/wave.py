@@ -16,13 +16,21 @@ go, building frame [mm]) in nodes ``cell`` apart, at most ``cap`` of them (the c
 
 The walls are marked when the room is set (the door's span is open); an obstacle point
 marks its disk when it is remembered. ``plan`` runs Dijkstra from the target's nodes (the
-door's span on its edge of the rectangle, or the goal point's node) over the 4-neighbour
-grid: a free node costs 1, a tight one ``_TIGHT``. With two costs it needs no heap: the
-pushes at cost 1 and at cost _TIGHT each come in order of distance, so two FIFO queues,
-one filling the array from the front and one from the back, pop in order (a node is pushed
-once, so they never meet). ``heading`` walks down the distances from the AGV's node and
-aims at the farthest node of that walk the centre reaches in a straight line over nodes
-that are not blocked.
+door's span on its edge of the rectangle, or the goal point's node) over the 8-neighbour
+grid: a step costs 2 straight and 3 diagonal (the octile distance, within 8 % of the
+straight line), times ``_TIGHT`` into a tight node; a diagonal step does not cut the corner
+of a blocked node. With four step costs it needs no heap: the pushes at each cost come in
+order of distance, so four FIFO queues pop in order, and each node enters each queue at
+most once (free nodes two of them, tight nodes the other two: 2 entries a node at most).
+
+``heading`` walks down the distances from the AGV's node (from the best reached node
+within _LOCAL nodes in a straight line when its own is blocked, as next to an obstacle)
+and aims at the farthest node of that walk the centre reaches in a straight line over no
+node tighter than the walk itself crossed; at the target's node it aims at the goal point
+or the door's edge. A remembered point that changes the class of a node the last plan
+reached makes the next ``heading`` plan again.
+
+RAM: 5 bytes a node plus 2 a queue entry: 7 ``cap`` bytes (42 kB for 6000 nodes).
 
 Units: positions [mm] (Q0); distances in steps (1 per free node, < 2**16). Nothing
 allocates after ``__init__``.
