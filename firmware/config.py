@@ -124,6 +124,8 @@ class Config:
         self.wave_tight_mm = 150        # a node whose rim comes this close to a point or a
         #                                 wall costs _TIGHT (firmware/wave.py) [mm]
         self.wave_block_mm = 30         # ... this close: blocked [mm]
+        self.wave_idle_s = 8            # no node nearer the target for this long: the
+        #                                 wave's aim is blocked and planned round [s]
         self.wave_drive = 0             # 0: steered like the field (Control.steer_to, the
         #                                 guard's legs, no reflex); 1: like boundary
         #                                 following (Guard.follow)

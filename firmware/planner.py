@@ -89,8 +89,8 @@ class Planner:
         self.seen = Seen(cfg.seen_bytes, cfg.seen_cell_mm) if cfg.seen_cell_mm > 0 else None
         self.guard = Guard(cfg, self.mem)
         self.esc = Escape(cfg)
-        self.wave = Wave(cfg.wave_cells, cfg.radius_mm, cfg.wave_tight_mm,
-                         cfg.wave_block_mm) if cfg.wave else None
+        self.wave = Wave(cfg.wave_cells, cfg.radius_mm, cfg.wave_tight_mm, cfg.wave_block_mm,
+                         cfg.wave_idle_s * 1000 // cfg.period_ms) if cfg.wave else None
         self.recall = Recall(len(image.rooms), cfg)     # obstacle memory across trips
         self.odo = Odometry(cfg)
         self.ctl = Control(cfg)
@@ -124,6 +124,7 @@ class Planner:
         self.stall_n = 0                  # back-offs in that series
         self.stuck = 0                    # 1: a stall was detected, sweep in the next step
         self.rev_goal = 0                 # 1: backing away from a goal point beside or behind
+        self.rev_wave = 0                 # 1: backing toward the wave's heading behind
         self.fresh = 1                    # 1: no order since set_pose (firmware/memory.py)
         self.seen_stop_ms = 0             # the guard stopped, unseen space held, this long
         self.seen_x = 0                   # where the grid of seen space was begun [mm]
@@ -619,7 +620,10 @@ class Planner:
                 self.ctl.stop()
                 return P.MODE_STOP
             wv = self.wave
+            was = esc.waved
             esc.waved = 0
+            if follow and wv is not None and not was:
+                wv.restart()
             if follow and wv is not None and wv.heading(x // 1000, y // 1000):
                 # the wave reaches the AGV: drive down it
                 esc.waved = 1
@@ -632,6 +636,9 @@ class Planner:
                     return P.MODE_DRIVE
                 self.want_bam = wv.bam
                 follow = 0
+                if self._wave_back(th):
+                    self._seen_stop(self.ctl.speed_mm_s)
+                    return P.MODE_DRIVE
             if follow:
                 self.backing = 0
                 g.follow(th, esc.heading(self.mem, g, th, self.want_bam), esc.side,
@@ -695,6 +702,36 @@ class Planner:
         else:
             self.ctl.speed_mm_s = -v
             self.ctl.steer_cdeg = 0
+        return True
+
+    def _wave_back(self, th):
+        """The wave's heading behind (more than 135 deg off, until less than 90 deg): back
+        toward it, the rear turned to it (a wedge the AGV came into nose first is left
+        the way it came; K-turn legs there stay straight). The guard checks the sweep.
+
+        :return: True when this step backs
+        """
+        e = wrap(self.want_bam - th)
+        a = -e if e < 0 else e
+        if a > 24576:                                   # 135 deg
+            self.rev_wave = 1
+        elif a < 16384:                                 # 90 deg
+            self.rev_wave = 0
+        if not self.rev_wave:
+            return False
+        c = self.cfg
+        g = self.guard
+        r = wrap(e + 32768)                             # from the rear to the heading
+        s = -((r * c.steer_gain_q8) >> 8)               # reversing turns the other way
+        ms = g.max_steer
+        s = ms if s > ms else (-ms if s < -ms else s)
+        v = c.back_speed_mm_s
+        if c.guard and not g.filter(th, self.want_bam, -v, s):
+            self.ctl.speed_mm_s = g.speed
+            self.ctl.steer_cdeg = bam_to_cdeg(g.steer)
+        else:
+            self.ctl.speed_mm_s = -v
+            self.ctl.steer_cdeg = bam_to_cdeg(s)
         return True
 
     def _give_up(self):

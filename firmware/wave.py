@@ -62,9 +62,11 @@ _LOCAL = const(3)              # the AGV's node unreached: reached nodes looked 
 class Wave:
     """:param cap: nodes at most; :param radius_mm: the body radius R [mm]
     :param tight_mm: rim clearance under which a node is tight [mm]
-    :param block_mm: rim clearance under which a node is blocked [mm]"""
+    :param block_mm: rim clearance under which a node is blocked [mm]
+    :param idle_steps: heading() calls with no node nearer the target after which the aim
+        is blocked"""
 
-    def __init__(self, cap, radius_mm, tight_mm, block_mm):
+    def __init__(self, cap, radius_mm, tight_mm, block_mm, idle_steps=1 << 30):
         self.cap = cap
         self.cls = bytearray(cap)
         self.dist = array('H', bytes(2 * cap))
@@ -93,6 +95,11 @@ class Wave:
         self.ax = 0                    # heading(): the aim point [mm]
         self.ay = 0
         self.bam = 0                   # heading(): the heading to it [BAM]
+        self.ak = 0                    # ... the aim's node
+        self.best = _FAR               # the least distance at the AGV since the last
+        self.idle = 0                  # gain, and the heading() calls since then
+        self.idle_steps = idle_steps
+        self.blocks = 0                # aims blocked for lack of gain (diagnostics)
 
     def set_room(self, g, gx_mm, gy_mm):
         """A new grid over the guard's configuration rectangle and door (g: firmware/guard.py
@@ -117,6 +124,7 @@ class Wave:
         self.gy = gy_mm
         self.dirty = 1
         self.ok = 0
+        self.restart()
         nx = self.nx
         cls = self.cls
         b = self.block
@@ -182,6 +190,7 @@ class Wave:
         """Distances from the target over the grid (Dijkstra with four FIFO queues)."""
         self.plans += 1
         self.dirty = 0
+        self.best = _FAR                        # (the idle count goes on)
         n = self.nx * self.ny
         nx = self.nx
         ny = self.ny
@@ -266,6 +275,23 @@ class Wave:
             self.q[self.tl[r]] = k
             self.tl[r] += 1
 
+    def restart(self):
+        """The AGV begins to drive down the wave: no gain yet, nothing idle."""
+        self.best = _FAR
+        self.idle = 0
+
+    def _block(self, k):
+        """Node k and its 8 neighbours are blocked."""
+        nx = self.nx
+        i0 = k % nx
+        j0 = k // nx
+        for j in range(j0 - 1, j0 + 2):
+            for i in range(i0 - 1, i0 + 2):
+                if i >= 0 and i < nx and j >= 0 and j < self.ny:
+                    self.cls[j * nx + i] = 2
+        self.dirty = 1
+        self.blocks += 1
+
     def _node(self, x_mm, y_mm):
         """The node nearest (x, y) [mm], clamped to the grid."""
         c = self.cell
@@ -321,6 +347,21 @@ class Wave:
             if best < 0:
                 return 0
             k = best
+        d = dist[k]
+        if d < self.best:
+            if self.best != _FAR:
+                self.idle = 0           # (not the first call after a plan or restart)
+            self.best = d
+        else:
+            self.idle += 1
+            if self.idle > self.idle_steps:
+                # no node nearer the target for idle_steps: the guard keeps the AGV from
+                # the way the wave knows (the body cannot turn there, unseen space):
+                # block the aim and plan again
+                self._block(self.ak)
+                self.idle = 0
+                self.best = _FAR
+        start = k
         aim = k
         ny = self.ny
         top = self.cls[k]               # the line to the aim crosses no node tighter than
@@ -341,8 +382,10 @@ class Wave:
             k = e
             if self.cls[k] > top:
                 top = self.cls[k]
-            if self._line(x_mm, y_mm, k, top):
-                aim = k
+            if aim == start or self._line(x_mm, y_mm, k, top):
+                aim = k                 # (the first node of the walk at least: the AGV's
+                #                         own node may lie behind it)
+        self.ak = aim
         c = self.cell
         self.ax = self.x0 + (aim % nx) * c
         self.ay = self.y0 + (aim // nx) * c
