@@ -124,6 +124,10 @@ class Config:
         self.wave_tight_mm = 150        # a node whose rim comes this close to a point or a
         #                                 wall costs _TIGHT (firmware/wave.py) [mm]
         self.wave_block_mm = 30         # ... this close: blocked [mm]
+        self.wave_budget = 100          # node expansions a step carries a plan on (~0.7 ms
+        #                                 under the unix port's MicroPython here; a plan
+        #                                 of n nodes takes ~n / 100 steps, the AGV steering
+        #                                 to the last aim meanwhile)
         self.wave_idle_s = 8            # no node nearer the target for this long: the
         #                                 wave's aim is blocked and planned round [s]
         self.wave_drive = 0             # 0: steered like the field (Control.steer_to, the

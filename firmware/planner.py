@@ -90,7 +90,8 @@ class Planner:
         self.guard = Guard(cfg, self.mem)
         self.esc = Escape(cfg)
         self.wave = Wave(cfg.wave_cells, cfg.radius_mm, cfg.wave_tight_mm, cfg.wave_block_mm,
-                         cfg.wave_idle_s * 1000 // cfg.period_ms) if cfg.wave else None
+                         cfg.wave_idle_s * 1000 // cfg.period_ms,
+                         cfg.wave_budget) if cfg.wave else None
         self.recall = Recall(len(image.rooms), cfg)     # obstacle memory across trips
         self.odo = Odometry(cfg)
         self.ctl = Control(cfg)
@@ -705,9 +706,10 @@ class Planner:
         return True
 
     def _wave_back(self, th):
-        """The wave's heading behind (more than 135 deg off, until less than 90 deg): back
-        toward it, the rear turned to it (a wedge the AGV came into nose first is left
-        the way it came; K-turn legs there stay straight). The guard checks the sweep.
+        """The wave's heading behind (more than 135 deg off, until less than 90 deg): back,
+        steering so that the nose comes round to it (a wedge the AGV came into nose first
+        is left the way it came; the guard's K-turn legs there stayed straight). The
+        guard checks the sweep.
 
         :return: True when this step backs
         """
@@ -721,8 +723,8 @@ class Planner:
             return False
         c = self.cfg
         g = self.guard
-        r = wrap(e + 32768)                             # from the rear to the heading
-        s = -((r * c.steer_gain_q8) >> 8)               # reversing turns the other way
+        s = -((e * c.steer_gain_q8) >> 8)               # reversing turns the other way:
+        #                                                 the nose comes round to it
         ms = g.max_steer
         s = ms if s > ms else (-ms if s < -ms else s)
         v = c.back_speed_mm_s

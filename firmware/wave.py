@@ -64,15 +64,24 @@ class Wave:
     :param tight_mm: rim clearance under which a node is tight [mm]
     :param block_mm: rim clearance under which a node is blocked [mm]
     :param idle_steps: heading() calls with no node nearer the target after which the aim
-        is blocked"""
+        is blocked
+    :param budget: node expansions a heading() call carries a plan on (a plan takes
+        about nodes / budget calls; meanwhile the AGV steers to the last aim)"""
 
-    def __init__(self, cap, radius_mm, tight_mm, block_mm, idle_steps=1 << 30):
+    def __init__(self, cap, radius_mm, tight_mm, block_mm, idle_steps=1 << 29,
+                 budget=1 << 29):
         self.cap = cap
         self.cls = bytearray(cap)
         self.dist = array('H', bytes(2 * cap))
         self.q = array('H', bytes(4 * cap))       # the four queues (2 pushes a node)
-        self.hd = [0, 0, 0, 0]                    # their heads and tails in q
+        self.hd = [0, 0, 0, 0]                    # their heads, tails and ends in q
         self.tl = [0, 0, 0, 0]
+        self.lim = [0, 0, 0, 0]
+        self.busy = 0                  # 1: a plan is under way (run carries it on)
+        self.ri = 0
+        self.free = 0
+        self.budget = budget           # heading(): expansions a call carries a plan on
+        self.aimed = 0                 # 1: ax, ay hold an aim (steered to while planning)
         self.cost = (_STRAIGHT, _DIAGONAL, _TIGHT * _STRAIGHT, _TIGHT * _DIAGONAL)
         self.R = radius_mm
         self.tight = tight_mm
@@ -124,6 +133,8 @@ class Wave:
         self.gy = gy_mm
         self.dirty = 1
         self.ok = 0
+        self.busy = 0
+        self.aimed = 0
         self.restart()
         nx = self.nx
         cls = self.cls
@@ -187,51 +198,53 @@ class Wave:
                         self.dirty = 1
 
     def plan(self):
-        """Distances from the target over the grid (Dijkstra with four FIFO queues)."""
+        """Distances from the target over the grid, in one go."""
+        self.begin()
+        while not self.run(1 << 29):
+            pass
+
+    def begin(self):
+        """Start a plan: ``run`` carries it on."""
         self.plans += 1
         self.dirty = 0
+        self.busy = 1
+        self.ri = 0                             # nodes reset so far (then: seeded)
+        self.free = 0
         self.best = _FAR                        # (the idle count goes on)
+
+    def run(self, budget):
+        """Carry the plan on for about ``budget`` node expansions (a reset node counts
+        1/8 of one). :return: 1 when the plan is done (``busy`` 0), else 0"""
         n = self.nx * self.ny
-        nx = self.nx
-        ny = self.ny
+        if budget > 4 * n:
+            budget = 4 * n                      # (a plan pops 2 n at most; small ints)
         dist = self.dist
         cls = self.cls
+        ri = self.ri
+        if ri < n:
+            top = ri + 8 * budget
+            if top > n:
+                top = n
+            free = self.free
+            for k in range(ri, top):
+                dist[k] = _FAR
+                if cls[k] == 0:
+                    free += 1
+            self.free = free
+            self.ri = top
+            budget -= (top - ri) >> 3
+            if top < n or budget <= 0:
+                return 0
+            self._start()
+        nx = self.nx
+        ny = self.ny
         q = self.q
-        free = 0
-        for k in range(n):
-            dist[k] = _FAR
-            if cls[k] == 0:
-                free += 1
-        # the queues' regions of q: a node enters each queue at most once (its pushes come
-        # in order of distance), free nodes only the first two, tight ones the last two
         hd = self.hd
         tl = self.tl
-        hd[0] = 0
-        hd[1] = free
-        hd[2] = 2 * free
-        hd[3] = 2 * free + (n - free)
-        for m in range(4):
-            tl[m] = hd[m]
-        s = self.side
-        c = self.cell
-        if s < 0:
-            i = (self.gx - self.x0 + (c >> 1)) // c
-            j = (self.gy - self.y0 + (c >> 1)) // c
-            if i >= 0 and i < nx and j >= 0 and j < ny:
-                self._seed(j * nx + i)
-        elif s <= 1:
-            i = nx - 1 if s == 0 else 0
-            for j in range(ny):
-                if j * c >= self.lo and j * c <= self.hi:
-                    self._seed(j * nx + i)
-        else:
-            j = ny - 1 if s == 2 else 0
-            for i in range(nx):
-                if i * c >= self.lo and i * c <= self.hi:
-                    self._seed(j * nx + i)
-        self.ok = 1 if tl[0] + tl[2] > hd[0] + hd[2] else 0
+        lim = self.lim
         cost = self.cost
-        while True:
+        while budget > 0:
+            budget -= 1
             # pop the nearest of the four queues' fronts
             best = -1
             bd = _FAR + 1
@@ -242,7 +255,8 @@ class Wave:
                         bd = d
                         best = m
             if best < 0:
-                break
+                self.busy = 0
+                return 1
             k = q[hd[best]]
             hd[best] += 1
             if bd > dist[k]:
@@ -264,9 +278,55 @@ class Wave:
                 r = (2 if v else 0) + (1 if diag else 0)
                 nd = bd + cost[r]
                 if nd < dist[e]:
+                    if tl[r] >= lim[r]:
+                        # a node turned tight during the plan overfills its queue:
+                        # plan again (a plan run in one go never does)
+                        self.begin()
+                        return 0
                     dist[e] = nd
                     q[tl[r]] = e
                     tl[r] += 1
+        return 0
+
+    def _start(self):
+        """The queues' regions of q, and the target's nodes in them. A node enters each
+        queue at most once (its pushes come in order of distance): free nodes only the
+        first two, tight ones the last two."""
+        n = self.nx * self.ny
+        nx = self.nx
+        ny = self.ny
+        free = self.free
+        hd = self.hd
+        tl = self.tl
+        lim = self.lim
+        hd[0] = 0
+        hd[1] = free
+        hd[2] = 2 * free
+        hd[3] = 2 * free + (n - free)
+        for m in range(4):
+            tl[m] = hd[m]
+        lim[0] = hd[1]
+        lim[1] = hd[2]
+        lim[2] = hd[3]
+        lim[3] = 2 * n
+        s = self.side
+        c = self.cell
+        if s < 0:
+            i = (self.gx - self.x0 + (c >> 1)) // c
+            j = (self.gy - self.y0 + (c >> 1)) // c
+            if i >= 0 and i < nx and j >= 0 and j < ny:
+                self._seed(j * nx + i)
+        elif s <= 1:
+            i = nx - 1 if s == 0 else 0
+            for j in range(ny):
+                if j * c >= self.lo and j * c <= self.hi:
+                    self._seed(j * nx + i)
+        else:
+            j = ny - 1 if s == 2 else 0
+            for i in range(nx):
+                if i * c >= self.lo and i * c <= self.hi:
+                    self._seed(j * nx + i)
+        self.ok = 1 if tl[0] + tl[2] > hd[0] + hd[2] else 0
 
     def _seed(self, k):
         if self.cls[k] < 2:
@@ -312,17 +372,29 @@ class Wave:
         dy = ty - y_mm
         m = (dx if dx > 0 else -dx) + (dy if dy > 0 else -dy)
         steps = (2 * m) // c + 1
+        k0 = self._node(x_mm, y_mm)
         for s in range(1, steps + 1):
-            if self.cls[self._node(x_mm + dx * s // steps, y_mm + dy * s // steps)] > top:
-                return 0
+            e = self._node(x_mm + dx * s // steps, y_mm + dy * s // steps)
+            if e != k0 and self.cls[e] > top:
+                return 0                # (the centre's own node may be tight or blocked)
         return 1
 
     def heading(self, x_mm, y_mm):
         """The heading down the wave from the centre (x, y) [mm] -> bam [BAM], planning
         first when a node changed. :return: 1, or 0 when the wave does not reach the AGV
         (or it stands on its aim point)"""
-        if self.dirty:
-            self.plan()
+        if self.dirty and not self.busy:
+            self.begin()
+        if self.busy and not self.run(self.budget):
+            # planning: the last aim meanwhile (the guard checks every command)
+            if not self.aimed:
+                return 0
+            dx = self.ax - x_mm
+            dy = self.ay - y_mm
+            if dx == 0 and dy == 0:
+                return 0
+            self.bam = atan2_bam(dy, dx)
+            return 1
         if not self.ok:
             return 0
         dist = self.dist
@@ -361,6 +433,8 @@ class Wave:
                 self._block(self.ak)
                 self.idle = 0
                 self.best = _FAR
+                self.aimed = 0          # (not that aim while planning round it)
+                return self.heading(x_mm, y_mm)     # (plans first; idle is 0: once)
         start = k
         aim = k
         ny = self.ny
@@ -386,6 +460,7 @@ class Wave:
                 aim = k                 # (the first node of the walk at least: the AGV's
                 #                         own node may lie behind it)
         self.ak = aim
+        self.aimed = 1
         c = self.cell
         self.ax = self.x0 + (aim % nx) * c
         self.ay = self.y0 + (aim // nx) * c

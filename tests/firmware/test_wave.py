@@ -125,6 +125,49 @@ def test_tight_passages_are_taken_only_when_no_free_way_is_near_as_short():
     assert 3650 < crossing[0] < 4350
 
 
+def test_standing_without_gain_blocks_the_aim_and_plans_round_it():
+    w = Wave(6000, R, 150, 30, idle_steps=10)
+    w.set_room(ROOM, 0, 0)
+    assert w.heading(2000, 3550)                          # level with the door, 4.75 m west
+    aim = (w.ax, w.ay)
+    for _ in range(10):
+        assert w.heading(2000, 3550) and (w.ax, w.ay) == aim and w.blocks == 0
+    w.heading(2000, 3550)                                 # the 11th call without gain
+    assert w.blocks == 1 and w.plans == 2
+    assert w.cls[w._node(*aim)] == 2 and (w.ax, w.ay) != aim
+    # moving down the wave is gain: nothing more is blocked
+    path = _drive(w, 2000, 3550)
+    assert _at_door(*path[-1]) and w.blocks == 1
+
+
+def test_a_plan_spread_over_steps_gives_the_same_distances_and_steers_to_the_last_aim():
+    wall = [(4000, y) for y in range(2000, 6000, 50) if not 4700 <= y <= 5500]
+    whole = _wave()
+    for p in wall:
+        whole.mark(*p)
+    whole.plan()
+    w = Wave(6000, R, 150, 30, budget=100)
+    w.set_room(ROOM, 0, 0)
+    calls = 1
+    while not w.heading(2000, 3000):                  # the first plan: no aim yet
+        calls += 1
+    assert calls > w.nx * w.ny // 100 // 2 and not w.busy
+    first = (w.ax, w.ay)
+    for p in wall:
+        w.mark(*p)
+    assert w.dirty
+    calls = 0
+    while True:
+        calls += 1
+        assert w.heading(2000, 3000)
+        if not w.busy:
+            break
+        assert (w.ax, w.ay) == first                  # meanwhile: the last aim
+    assert calls > 10 and (w.ax, w.ay) != first
+    n = w.nx * w.ny
+    assert list(w.dist[:n]) == list(whole.dist[:n])
+
+
 def test_a_target_walled_off_gives_no_heading():
     w = _wave()
     for y in range(2000, 6000, 50):
