@@ -31,8 +31,8 @@ def _run(name, room, start, obstacles, seed, limit_s, tune=None):
 # corridor-26 (scenario 19): a 2.29 m x 24.39 m corridor, the door north. The field led the
 # AGV nose first into the pocket between a box, a thin wall from the west wall and a circle;
 # the wave's way on lay behind it, and the guard's K-turn legs there stayed straight (no
-# room to turn): it went back and forth on the spot until the time limit. It backs out
-# toward the wave's heading now.
+# room to turn): it went back and forth on the spot until the time limit. With the wave's
+# heading behind it backs now, steering so that its nose comes round to it.
 CORRIDOR_26 = _room("corridor-26", 2.29, 24.39, 1.39, 24.39, 1.13)
 OBSTACLES_26 = (Polygon(((0.012, 16.275), (0.687, 16.275), (0.687, 16.372), (0.012, 16.372))),
                 Circle(1.144, 16.602, 0.224),
