@@ -59,6 +59,7 @@ bench: setup
 	$(BIN)/python scripts/bench_one_room.py --scenarios 100 --seed 1
 	$(BIN)/python scripts/bench_building.py --scenarios 20 --seed 1 --failures $(OUT)/bench-building
 	PATH=$(CURDIR)/$(BIN):$$PATH $(BIN)/python scripts/bench_step_cost.py
+	PATH=$(CURDIR)/$(BIN):$$PATH $(BIN)/python scripts/bench_wave.py
 	mkdir -p $(OUT)
 	$(BIN)/bengala bench --scenarios 500 --seed 7 --json $(OUT)/bench.json --report $(OUT)/bench
 
