@@ -695,15 +695,21 @@ class Planner:
         if not self.rev_goal:
             return False
         self.backing = 0
+        self._back(th, 0)
+        return True
+
+    def _back(self, th, steer_bam):
+        """Back at back_speed_mm_s, steering steer_bam, if the guard finds the sweep safe
+        (else its fallback toward want_bam)."""
+        c = self.cfg
         v = c.back_speed_mm_s
         g = self.guard
-        if c.guard and not g.filter(th, self.want_bam, -v, 0):
+        if c.guard and not g.filter(th, self.want_bam, -v, steer_bam):
             self.ctl.speed_mm_s = g.speed
             self.ctl.steer_cdeg = bam_to_cdeg(g.steer)
         else:
             self.ctl.speed_mm_s = -v
-            self.ctl.steer_cdeg = 0
-        return True
+            self.ctl.steer_cdeg = bam_to_cdeg(steer_bam)
 
     def _wave_back(self, th):
         """The wave's heading behind (more than 135 deg off, until less than 90 deg): back,
@@ -721,19 +727,10 @@ class Planner:
             self.rev_wave = 0
         if not self.rev_wave:
             return False
-        c = self.cfg
-        g = self.guard
-        s = -((e * c.steer_gain_q8) >> 8)               # reversing turns the other way:
+        s = -((e * self.cfg.steer_gain_q8) >> 8)        # reversing turns the other way:
         #                                                 the nose comes round to it
-        ms = g.max_steer
-        s = ms if s > ms else (-ms if s < -ms else s)
-        v = c.back_speed_mm_s
-        if c.guard and not g.filter(th, self.want_bam, -v, s):
-            self.ctl.speed_mm_s = g.speed
-            self.ctl.steer_cdeg = bam_to_cdeg(g.steer)
-        else:
-            self.ctl.speed_mm_s = -v
-            self.ctl.steer_cdeg = bam_to_cdeg(s)
+        ms = self.guard.max_steer
+        self._back(th, ms if s > ms else (-ms if s < -ms else s))
         return True
 
     def _give_up(self):
