@@ -23,7 +23,7 @@ class Config:
         self.range_max_mm = 800         # no echo: nothing nearer than this [mm]
         self.slow_mm = 600              # full speed only when every reading is beyond [mm]
         self.wall_tol_mm = 60           # obstacle points this close to a known wall are the wall
-        self.kappa_q8 = 384             # charge strength factor kappa, Q8 (1.5)
+        self.kappa_q8 = 320             # charge strength factor kappa, Q8 (1.25)
         self.beta_q4 = 15               # A_N budget: charges' value <= beta * v at the robot,
         #                                 Q4 (15/16); 0 = no budget (A_N = 1)
         self.charge_images = 1          # the charge kernel (firmware/kernel.py): 1: the

@@ -2,7 +2,7 @@
 
 F_N = -A_N v + a G (float64, A_N = 1) in a 10 m x 6 m configuration rectangle with the door
 on the east side, one charge 0.3 m off the south wall and 3 m from the east one, of strength
-a = 2 pi kappa rho |grad v(p)| (the firmware's policy, kappa = 1.5, rho = 0.3 m):
+a = 2 pi kappa rho |grad v(p)| (the firmware's policy, kappa = 1.25, rho = 0.3 m):
 
 * images (Config.charge_images = 1): G the rectangle's Dirichlet Green's function, 36 images
   (host/harmonic.green, as firmware/kernel.py);
@@ -16,7 +16,7 @@ no longer at 0: beyond 1 m of the charge they drop below it, and paths near them
 the "AGV could be pushed against the room walls" of the paper. (The firmware drops the
 outward component of the descent within a cell of a wall: it would slide along the wall.)
 
-Usage: python scripts/plot_kernels.py [--out docs/kernel-variants.png] [--kappa 1.5]
+Usage: python scripts/plot_kernels.py [--out docs/kernel-variants.png] [--kappa K] (default: the firmware's)
 Prints, for each kernel, F_N's range on the walls and how many descent paths end on a wall.
 """
 
@@ -33,6 +33,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from firmware.config import Config
 from host import harmonic
 
 L, W = 10.0, 6.0                   # configuration rectangle [m]
@@ -107,7 +108,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "..", "docs",
                                                   "kernel-variants.png"))
-    ap.add_argument("--kappa", type=float, default=1.5)
+    ap.add_argument("--kappa", type=float, default=Config().kappa_q8 / 256)
     args = ap.parse_args(argv)
     a = strength(args.kappa)
     x = np.linspace(0.04, L - 0.04, 201)
@@ -153,7 +154,7 @@ def main(argv=None) -> int:
     axes[2].legend(fontsize=9)
     axes[2].set_title("the walls' potential: 0 with images, moved by the log r charge",
                       fontsize=10)
-    fig.suptitle(f"One charge {CHARGE[1]:g} m off the south wall (kappa = {args.kappa:.1f}, rho = 0.3 m, "
+    fig.suptitle(f"One charge {CHARGE[1]:g} m off the south wall (kappa = {args.kappa:g}, rho = 0.3 m, "
                  "A_N = 1): descent paths and the F_N = 0 contour in black, colours clipped at "
                  "+-3 a", fontsize=11)
     fig.tight_layout()

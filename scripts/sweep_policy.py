@@ -3,7 +3,7 @@
 Runs the same seeded random scenarios (sim/generate.py) with the firmware's defaults and with
 one parameter changed at a time, so that every choice in docs/navigation.md has its figure:
 
-  default        kappa 1.5, guard = radius + 50 mm, A_N budget beta 15/16, protective reflex on
+  default        kappa 1.25, guard = radius + 50 mm, A_N budget beta 15/16, protective reflex on
   no-budget      A_N = 1 (charges never scaled down)
   beta-3/4       budget beta 3/4
   kappa-1.0      kappa 1.0       kappa-3.0   kappa 3.0

@@ -150,7 +150,7 @@ def _user_error(capsys, argv) -> str:
     (["--jobs", "0"], "--jobs: must be at least 1"),
     (["--set", "kappa"], "expected NAME=INT"),
     (["--set", "kappa=3"], "kappa is not a firmware Config setting (similar: kappa_q8)"),
-    (["--set", "kappa_q8=1.5"], "'1.5' is not an integer (the default of kappa_q8 is 384)"),
+    (["--set", "kappa_q8=1.5"], "'1.5' is not an integer (the default of kappa_q8 is 320)"),
     (["--report", "/nonexistent-dir/sub/rep"], "does not exist"),
     (["--json", "/nonexistent-dir/b.json"], "does not exist"),
 ])
