@@ -120,7 +120,7 @@ class Config:
         # over every point remembered in the room, where it reaches the AGV (boundary
         # following where it does not)
         self.wave = 1                   # 0: off (boundary following alone)
-        self.wave_cells = 6000          # nodes at most (5 bytes each)
+        self.wave_cells = 6000          # nodes at most (7 bytes each)
         self.wave_tight_mm = 150        # a node whose rim comes this close to a point or a
         #                                 wall costs _TIGHT (firmware/wave.py) [mm]
         self.wave_block_mm = 30         # ... this close: blocked [mm]

@@ -214,9 +214,9 @@ class Escape:
             self.away = 0
         if not self.second and lv > self.best:
             self.best = lv
-        if self.waved and self.stay:
-            return FOLLOW                          # (the wave leads to the target)
-        if lv >= self.target and self._free(guard, th_bam, want_bam, gx, gy, mem):
+        # (wave_stay: driven by the wave, FOLLOW is not left; the rounds' limits still count)
+        if lv >= self.target and not (self.waved and self.stay) \
+                and self._free(guard, th_bam, want_bam, gx, gy, mem):
             if self.second:
                 self.strict = 1
             self._leave(lv)

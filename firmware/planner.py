@@ -623,26 +623,22 @@ class Planner:
             wv = self.wave
             was = esc.waved
             esc.waved = 0
-            if follow and wv is not None and not was:
-                wv.restart()
-            if follow and wv is not None and wv.heading(x // 1000, y // 1000):
-                # the wave reaches the AGV: drive down it
-                esc.waved = 1
-                if self.cfg.wave_drive:
-                    self.backing = 0
-                    g.follow(th, wv.bam, esc.side, self.cfg.follow_speed_mm_s,
-                             self.cfg.follow_look_mm, self.cfg.steer_gain_q8)
-                    self.ctl.speed_mm_s = g.speed
-                    self.ctl.steer_cdeg = bam_to_cdeg(g.steer)
-                    return P.MODE_DRIVE
-                self.want_bam = wv.bam
-                follow = 0
-                if self._wave_back(th):
-                    self._seen_stop(self.ctl.speed_mm_s)
-                    return P.MODE_DRIVE
+            if follow and wv is not None:
+                if not was:
+                    wv.restart()                # the first step down the wave
+                if wv.heading(x // 1000, y // 1000):
+                    # the wave reaches the AGV: drive down it
+                    esc.waved = 1
+                    if not self.cfg.wave_drive:     # (1: steered by Guard.follow below)
+                        self.want_bam = wv.bam
+                        follow = 0
+                        if self._wave_back(th):
+                            self._seen_stop(self.ctl.speed_mm_s)
+                            return P.MODE_DRIVE
             if follow:
                 self.backing = 0
-                g.follow(th, esc.heading(self.mem, g, th, self.want_bam), esc.side,
+                h = wv.bam if esc.waved else esc.heading(self.mem, g, th, self.want_bam)
+                g.follow(th, h, esc.side,
                          self.cfg.follow_speed_mm_s, self.cfg.follow_look_mm,
                          self.cfg.steer_gain_q8)
                 self.ctl.speed_mm_s = g.speed

@@ -30,9 +30,11 @@ node tighter than the walk itself crossed; at the target's node it aims at the g
 or the door's edge. A remembered point that changes the class of a node the last plan
 reached makes the next ``heading`` plan again.
 
-RAM: 5 bytes a node plus 2 a queue entry: 7 ``cap`` bytes (42 kB for 6000 nodes).
+RAM: 7 bytes a node (class 1, distance 2, two queue entries 4): 7 ``cap`` bytes, 42 kB for
+6000 nodes.
 
-Units: positions [mm] (Q0); distances in steps (1 per free node, < 2**16). Nothing
+Units: positions [mm] (Q0); distances in step costs (2 a straight free step, < 2**16: a
+longer one is not stored, the node stays unreached). Nothing
 allocates after ``__init__``.
 """
 
