@@ -134,6 +134,17 @@ class Config:
         #                                 guard's legs, no reflex); 1: like boundary
         #                                 following (Guard.follow)
         self.wave_stay = 0              # 1: once on the wave, stay on it to the leg's end
+        # line of sight (firmware/sight.py): where no remembered point (nor unseen
+        # frontier) lies near the straight way to the target, the AGV drives it instead of
+        # the field's bent descent (in GO, not in the strict GO after a closed loop)
+        self.sight = 1                  # 0: off (the field everywhere, as the paper)
+        self.sight_clear_mm = 150       # rim clearance the straight way keeps [mm]
+        self.sight_inset_mm = 150       # the door's target this far in from its span's
+        #                                 ends [mm]
+        self.sight_turn_mm = 600        # a centre outside the 45 deg cone over that target
+        #                                 first aims at the cone's edge this far from it [mm]
+        self.sight_points = 32          # points checked a step (a pass over the memory
+        #                                 takes memory_points / this steps)
         self.period_ms = 20
         # supervision of the other nodes (docs/can-bus.md): their heartbeats, E2E-checked
         self.hb_timeout_periods = 5     # a node is lost after this many SYNCs without a valid

@@ -49,6 +49,7 @@ from firmware.memory import Memory
 from firmware.fixmath import absmax, atan2_bam, cos_q14, isqrt, nshift, sin_q14, wrap
 from firmware.recall import Recall
 from firmware.seen import Seen
+from firmware.sight import Sight
 from firmware.stick import Stick
 from firmware.wave import Wave
 from shared import protocol as P
@@ -92,6 +93,8 @@ class Planner:
         self.wave = Wave(cfg.wave_cells, cfg.radius_mm, cfg.wave_tight_mm, cfg.wave_block_mm,
                          cfg.wave_idle_s * 1000 // cfg.period_ms,
                          cfg.wave_budget) if cfg.wave else None
+        self.sight = Sight(cfg.radius_mm, cfg.sight_clear_mm, cfg.sight_inset_mm,
+                           cfg.sight_turn_mm, cfg.sight_points) if cfg.sight else None
         self.recall = Recall(len(image.rooms), cfg)     # obstacle memory across trips
         self.odo = Odometry(cfg)
         self.ctl = Control(cfg)
@@ -295,6 +298,8 @@ class Planner:
             m = self.mem
             for i in range(m.n):
                 wv.mark(m.px[i], m.py[i])
+        if self.sight is not None:
+            self.sight.set_room(self.guard, self.goal_x_um // 1000, self.goal_y_um // 1000)
         tol = self.cfg.wall_tol_mm
         self.stick.set_walls((rx + tol) * 1000, (ry + tol) * 1000, (rx + rl - tol) * 1000,
                              (ry + rw - tol) * 1000)
@@ -523,8 +528,11 @@ class Planner:
                     # from the rim to there; remember it on the rim
                     px = xm + (px - xm) * R // (R + r)
                     py = ym + (py - ym) * R // (R + r)
-                if mem.add(px, py) and self.wave is not None:
-                    self.wave.mark(px, py)
+                if mem.add(px, py):
+                    if self.wave is not None:
+                        self.wave.mark(px, py)
+                    if self.sight is not None:
+                        self.sight.point(px, py)
 
     def _seen_stop(self, speed_mm_s):
         """The guard found no safe leg while unseen space is held: after seen_give_ms of
@@ -617,6 +625,10 @@ class Planner:
                     f.plain = esc.strict
                     if esc.give_up:
                         self._give_up()
+                sg = self.sight
+                if sg is not None and sg.check(self.mem, x // 1000, y // 1000) \
+                        and not follow and not esc.strict:
+                    self.want_bam = sg.bam      # nothing known near the straight way
             if self.state != P.STATE_DRIVING:
                 self.ctl.stop()
                 return P.MODE_STOP

@@ -1,0 +1,54 @@
+"""The straight way where nothing is known to be in it (firmware/sight.py), in the simulator.
+
+none-287 (scenario 280 of `bengala bench --seed 7`), copied here so that a change of the
+generator does not change it: an empty 3.03 m x 11.57 m room, the AGV 0.4 m from the
+door's own wall and 3.5 m from the door. The field's descent leaves that wall at right angles
+and comes back to the door in a wide bend (ratio 1.49 to the shortest path at the last stop);
+the straight way leaves the wall only as far as the AGV needs to turn into the door.
+"""
+
+import pytest
+
+from host.floorplan import parse_floorplan
+from sim.runner import run_scenario
+from sim.scenario import Circle, DoorOrder, Scenario, SimSettings, Start
+from sim.shortest import shortest_path
+
+ROOM_287 = parse_floorplan({
+    "name": "none-287", "rooms": [{"id": "room", "x": 0.0, "y": 0.0, "length": 3.03,
+                                   "width": 11.57}],
+    "doors": [{"id": "door", "rooms": ["room"], "x": 3.03, "y": 5.01, "width": 1.46}]},
+    "none-287")
+
+
+def _scenario(obstacles=()):
+    return Scenario("none-287", "none-287.toml", ROOM_287, Start("room", 2.626, 1.489, -177.6),
+                    (DoorOrder("door"),), obstacles,
+                    SimSettings(seed=287, time_limit_s=82.0, sensor_noise_m=0.005))
+
+
+def _run(scn, sight):
+    def tune(cfg):
+        cfg.sight = sight
+    (o,) = run_scenario(scn, tune=tune).orders
+    assert o.reached and o.collisions == 0, o
+    return o
+
+
+def test_in_an_empty_room_the_agv_drives_the_straight_way_not_the_fields_bend():
+    scn = _scenario()
+    best, _ = shortest_path(scn)
+    straight = _run(scn, 1)
+    field = _run(scn, 0)
+    assert straight.path_length_m <= 1.2 * best, (straight.path_length_m, best)
+    assert field.path_length_m >= 1.4 * best, (field.path_length_m, best)   # what it saves
+
+
+@pytest.mark.parametrize("x, y", [(2.2, 3.2), (2.0, 2.6)])
+def test_an_obstacle_on_the_straight_way_is_felt_and_passed_without_contact(x, y):
+    # a 0.3 m circle on the way: the stick finds it, the way closes, the field goes round
+    # it, and the straight way takes over again once past it: shorter than the field alone
+    scn = _scenario((Circle(x, y, 0.3),))
+    o = _run(scn, 1)
+    assert o.min_clearance_m > 0.0 and o.charges >= 1, o
+    assert o.path_length_m < 0.95 * _run(scn, 0).path_length_m, o
