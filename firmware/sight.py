@@ -22,7 +22,7 @@ Units: positions [mm] (Q0, rooms < 32 m), unit vectors Q14, headings [BAM]. Noth
 allocates after ``__init__``.
 """
 
-from firmware.fixmath import atan2_bam, cos_q14, sin_q14
+from firmware.fixmath import atan2_bam, cos_q14, sin_q14, wrap
 
 try:
     from micropython import const
@@ -40,10 +40,18 @@ class Sight:
         half the span)
     :param turn_mm: outside the door's cone, the aim lies this far from the target on
         the cone's edge [mm]
-    :param per_step: points checked a step"""
+    :param per_step: points checked a step
+    :param near_mm: a point this near the rim closes the way too [mm] (0: off)"""
 
-    def __init__(self, radius_mm, clear_mm, inset_mm, turn_mm, per_step):
+    def __init__(self, radius_mm, clear_mm, inset_mm, turn_mm, per_step, near_mm=0,
+                 reopen_mm=-1, align_bam=0):
         self.r = radius_mm + clear_mm      # centre to point, at least [mm]
+        self.rn = radius_mm + near_mm if near_mm > 0 else 0   # ... and from the centre
+        self.reopen = reopen_mm
+        self.rr = radius_mm + reopen_mm if reopen_mm > 0 else self.rn   # ... once closed
+        self.closed = 0                    # 1: the way was closed in this leg
+        self.align = align_bam             # taken up once the heading is this near [BAM]
+        self.on = 0                        # 1: taken up (until the way closes)
         self.inset = inset_mm
         self.turn = (turn_mm * 181) >> 8   # the cone's edge point, along and in [mm]
         self.cone = 0                      # 1: the centre came into the door's cone
@@ -89,6 +97,8 @@ class Sight:
         self.cur = 0
         self.clean = 1
         self.cone = 0
+        self.closed = 0
+        self.on = 0
 
     def _aim(self, x_mm, y_mm):
         """The target seen from (x, y) [mm]: the goal point; or the nearest point T of the
@@ -139,6 +149,9 @@ class Sight:
         """1 when the point (px, py) [mm] lies within r of this step's segment."""
         wx = px_mm - self.cx
         wy = py_mm - self.cy
+        r = self.rr if self.closed else self.rn
+        if -r < wx < r and -r < wy < r and wx * wx + wy * wy < r * r:
+            return 1                    # beside the AGV: the field goes round it
         r = self.r
         p = (wy * self.ux - wx * self.uy) >> 14          # across the segment [mm]
         if p >= r or p <= -r:
@@ -156,13 +169,20 @@ class Sight:
         lies near this step's segment."""
         if self.near(px_mm, py_mm):
             self.ok = 0
+            self.on = 0
             self.clean = 0
+            self.closed = 1
 
-    def check(self, mem, x_mm, y_mm):
+    def check(self, mem, x_mm, y_mm, th_bam=0):
         """This step's target from the centre (x, y) [mm] and per_step more points of the
-        pass over the memory's points and the unseen frontier (mem: firmware/memory.py).
-        :return: ok, 1 when the way is clear (then drive bam)"""
+        pass over the memory's points and the unseen frontier (mem: firmware/memory.py),
+        the AGV heading th [BAM].
+        :return: 1 when the way is clear and taken up (then drive bam): taken up once the
+            heading is within align of it, kept until it closes"""
         self._aim(x_mm, y_mm)
+        if self.closed and self.reopen == 0:
+            self.on = 0
+            return 0                    # closed once: the field to the leg's end
         n = mem.n
         total = n + mem.nf
         k = self.cur
@@ -177,6 +197,7 @@ class Sight:
             if hit:
                 self.clean = 0
                 self.ok = 0
+                self.closed = 1
             k += 1
         if k >= total:
             self.ok = self.clean        # a whole pass: clear if it found nothing
@@ -184,4 +205,10 @@ class Sight:
             self.passes += 1
             k = 0
         self.cur = k
-        return self.ok
+        if not self.ok:
+            self.on = 0
+        elif not self.on:
+            e = wrap(self.bam - th_bam)
+            if self.align == 0 or (e < self.align and -e < self.align):
+                self.on = 1
+        return self.on

@@ -1,13 +1,18 @@
-"""Times firmware/wave.py under the interpreter that runs it (MicroPython or CPython).
+"""Times firmware/wave.py, and firmware/sight.py's check, under the interpreter that runs it
+(MicroPython or CPython).
 
 Usage: <python> scripts/mp/wave_timer.py LENGTH_MM WIDTH_MM POINTS BUDGET REPEATS
-Prints one line: nodes cell plan_us(median) run_us(median per call) calls heading_us(median).
+Prints one line: nodes cell plan_us(median) run_us(median per call) calls heading_us(median)
+sight_us(median of a step's check: cfg.sight_points points of the pass).
 The points make two walls across the room (the wave winds round them).
 """
 
 import sys
 import time
 
+from firmware.config import Config
+from firmware.memory import Memory
+from firmware.sight import Sight
 from firmware.wave import Wave
 
 try:
@@ -47,12 +52,17 @@ def main():
     # the points make two walls across the room, the first open at the north end, the
     # second at the south: the wave winds round both
     span = width - 1200
+    mem = Memory(max(points, 1))
     for k in range(points):
         t = (2 * span * k) // points if points else 0
         if t < span:
-            w.mark(length // 3, t)
+            px, py = length // 3, t
         else:
-            w.mark(2 * length // 3, 1200 + t - span)
+            px, py = 2 * length // 3, 1200 + t - span
+        w.mark(px, py)
+        mem.px[k] = px
+        mem.py[k] = py
+    mem.n = points
     plans = []
     for _ in range(repeats):
         t = ticks()
@@ -77,7 +87,17 @@ def main():
         t = ticks()
         w.heading(x, y)
         heads.append(diff(ticks(), t))
-    print(w.nx * w.ny, w.cell, median(plans), median(runs), calls, median(heads))
+    c = Config()
+    sg = Sight(c.radius_mm, c.sight_clear_mm, c.sight_inset_mm, c.sight_turn_mm,
+               c.sight_points)
+    sg.set_room(rect, 0, 0)
+    sights = []
+    for _ in range(repeats * 10):
+        t = ticks()
+        sg.check(mem, x, y)
+        sights.append(diff(ticks(), t))
+    print(w.nx * w.ny, w.cell, median(plans), median(runs), calls, median(heads),
+          median(sights))
 
 
 main()
