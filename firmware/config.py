@@ -134,10 +134,12 @@ class Config:
         #                                 guard's legs, no reflex); 1: like boundary
         #                                 following (Guard.follow)
         self.wave_stay = 0              # 1: once on the wave, stay on it to the leg's end
-        # line of sight (firmware/sight.py): where no remembered point (nor unseen
+        # the straight way (firmware/sight.py): where no remembered point (nor unseen
         # frontier) lies near the straight way to the target, the AGV drives it instead of
-        # the field's bent descent (in GO, not in the strict GO after a closed loop)
-        self.sight = 1                  # 0: off (the field everywhere, as the paper)
+        # the field's bent descent (in GO, not in the strict GO after a closed loop). Off by
+        # default: on the suite it shortens the median path ratio to 1.195 but costs 3
+        # successes and 2 contact runs (docs/bench.md section 6)
+        self.sight = 0                  # 1: on; 0: the field everywhere, as the paper
         self.sight_clear_mm = 150       # rim clearance the straight way keeps [mm]
         self.sight_inset_mm = 150       # the door's target this far in from its span's
         #                                 ends [mm]
@@ -147,8 +149,8 @@ class Config:
         self.sight_reopen_mm = -1       # once closed in a leg, it opens again only with no
         #                                 point this near the rim [mm]; 0: never; -1: as
         #                                 sight_near_mm
-        self.sight_align_bam = 0        # taken up once the heading is this near the
-        #                                 way's [BAM]; 0: at once
+        self.sight_align_bam = 8192     # taken up once the heading is this near the
+        #                                 way's [BAM] (45 deg); 0: at once
         self.sight_points = 32          # points checked a step (a pass over the memory
         #                                 takes memory_points / this steps)
         self.period_ms = 20

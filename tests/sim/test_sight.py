@@ -27,21 +27,28 @@ def _scenario(obstacles=()):
                     SimSettings(seed=287, time_limit_s=82.0, sensor_noise_m=0.005))
 
 
-def _run(scn, sight):
+def _run(scn, sight, align_bam=None):
     def tune(cfg):
         cfg.sight = sight
+        if align_bam is not None:
+            cfg.sight_align_bam = align_bam
     (o,) = run_scenario(scn, tune=tune).orders
     assert o.reached and o.collisions == 0, o
     return o
 
 
 def test_in_an_empty_room_the_agv_drives_the_straight_way_not_the_fields_bend():
+    # the AGV starts heading west, the door lies north-east: taken up at once, the way is
+    # within 20 % of the shortest; taken up once the heading is within 45 deg of it (the
+    # setting's default), the field turns the AGV first
     scn = _scenario()
     best, _ = shortest_path(scn)
-    straight = _run(scn, 1)
     field = _run(scn, 0)
-    assert straight.path_length_m <= 1.2 * best, (straight.path_length_m, best)
     assert field.path_length_m >= 1.4 * best, (field.path_length_m, best)   # what it saves
+    at_once = _run(scn, 1, 0)
+    assert at_once.path_length_m <= 1.2 * best, (at_once.path_length_m, best)
+    aligned = _run(scn, 1)
+    assert aligned.path_length_m <= 0.9 * field.path_length_m, (aligned, field)
 
 
 @pytest.mark.parametrize("x, y", [(2.2, 3.2), (2.0, 2.6)])
