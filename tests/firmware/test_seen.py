@@ -1,10 +1,6 @@
 """The grid of seen space (firmware/seen.py) and how the guard holds its frontier."""
 
 import math
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
@@ -12,9 +8,7 @@ from firmware.config import Config
 from firmware.guard import Guard
 from firmware.memory import Memory
 from firmware.seen import Seen
-from tests.mp import micropython_or_skip
-
-ROOT = Path(__file__).resolve().parents[2]
+from tests.mp import HEAP_LOCK, run_both
 
 ROOM = (1000, 2000, 6000, 4000)            # x, y, length, width [mm]
 
@@ -109,13 +103,7 @@ def test_the_local_frontier_keeps_unseen_space_next_to_a_remembered_point_only()
     assert kept == [(3350, 4000), (3400, 4100)]      # beside the obstacle, not the turn's flank
 
 
-_LOCAL = """\
-try:
-    import micropython
-except ImportError:
-    class micropython:
-        heap_lock = staticmethod(lambda: None)
-        heap_unlock = staticmethod(lambda: None)
+_LOCAL = HEAP_LOCK + """\
 from firmware.memory import Memory
 
 mem = Memory(256, 160, 50, 1200)
@@ -135,17 +123,8 @@ print(mem.nf, [(mem.fx[k], mem.fy[k]) for k in range(mem.nf)])
 
 
 def test_the_local_frontier_allocates_nothing_under_micropython_and_agrees(tmp_path):
-    exe = micropython_or_skip()
-    script = tmp_path / "local.py"
-    script.write_text(_LOCAL)
-    mp = subprocess.run([exe, str(script)], capture_output=True, text=True, timeout=60,
-                        env=dict(os.environ, MICROPYPATH=str(ROOT)), cwd=ROOT)
-    assert mp.returncode == 0, mp.stdout + mp.stderr          # MemoryError under heap_lock
-    cp = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
-                        timeout=60, env=dict(os.environ, PYTHONPATH=str(ROOT)), cwd=ROOT)
-    assert cp.returncode == 0, cp.stderr
-    assert mp.stdout == cp.stdout
-    n, kept = cp.stdout.split(" ", 1)
+    out = run_both(tmp_path, _LOCAL, 60)
+    n, kept = out.split(" ", 1)
     kept = eval(kept)                                 # noqa: S307 - our own script's list
     assert 0 < int(n) == len(kept) < 32
     assert all(x >= 3200 for x, _y in kept)           # within 300 mm of the wall, no more

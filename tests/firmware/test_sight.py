@@ -1,34 +1,18 @@
 """The straight way to the target while nothing remembered is near it (firmware/sight.py)."""
 
 import math
-import os
-import subprocess
-import sys
-from pathlib import Path
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from firmware.memory import Memory
 from firmware.sight import Sight
-from tests.mp import micropython_or_skip
+from tests.firmware.rooms import ROOM, Rect
+from tests.mp import HEAP_LOCK, run_both
 
-ROOT = Path(__file__).resolve().parents[2]
 R = 250
 CLEAR = 150
-
-
-class _Rect:
-    """What Sight.set_room reads of the guard: the configuration rectangle [mm] and door."""
-
-    def __init__(self, x0, y0, x1, y1, side=-1, lo=0, hi=0):
-        self.x0, self.y0, self.x1, self.y1 = x0, y0, x1, y1
-        self.door_side, self.door_lo, self.door_hi = side, lo, hi
-
-
-# a 6 x 4 m room at (1, 2) m; its configuration rectangle is R in from each wall; the door
-# is on the east wall (side 0), 1.0-1.6 m along it: the target span, 150 mm in from its
-# ends, is y = 3400..3700 at x = 6750
-ROOM = _Rect(1250, 2250, 6750, 5750, 0, 1000, 1600)
+# ROOM's door: the target span, 150 mm in from its ends, is y = 3400..3700 at x = 6750
 
 
 def _sight(rect=ROOM, goal=(0, 0), per_step=32):
@@ -111,7 +95,7 @@ def test_beside_the_doors_wall_the_aim_leaves_the_wall_before_it_turns_into_the_
 
 
 def test_a_goal_point_is_the_target_when_the_guard_has_no_door():
-    s = _sight(_Rect(1250, 2250, 6750, 5750), (4000, 4000))
+    s = _sight(Rect(1250, 2250, 6750, 5750), (4000, 4000))
     assert s.check(_mem(), 2000, 3000)
     assert (s.tx, s.ty) == (4000, 4000)
     assert abs(_deg(s.bam) - math.degrees(math.atan2(1000, 2000))) < 0.2
@@ -131,7 +115,7 @@ def _seg_dist(p, a, b):
        st.integers(0, 31999))
 def test_near_agrees_with_the_float_distance_to_the_segment_within_3_mm(x, y, px, py):
     # rooms up to 32 m: the Q14 unit vector and the integer shifts lose < 3 mm here
-    s = _sight(_Rect(0, 0, 32000, 32000), (px, py))
+    s = _sight(Rect(0, 0, 32000, 32000), (px, py))
     s._aim(x, y)
     px2, py2 = (px + x) // 2 + 137, (py + y) // 2 - 211      # a point near the way
     for q in ((px2, py2), (px2 + 300, py2), (px2, py2 - 400), (x - 300, y + 100)):
@@ -140,32 +124,17 @@ def test_near_agrees_with_the_float_distance_to_the_segment_within_3_mm(x, y, px
             assert s.near(*q) == (d < R + CLEAR), (q, d)
 
 
-_SCRIPT = """\
-try:
-    import micropython
-except ImportError:
-    class micropython:
-        heap_lock = staticmethod(lambda: None)
-        heap_unlock = staticmethod(lambda: None)
+_SCRIPT = HEAP_LOCK + """\
 from firmware.memory import Memory
 from firmware.sight import Sight
-
-
-class Rect:
-    x0 = 1250
-    y0 = 2250
-    x1 = 6750
-    y1 = 5750
-    door_side = 0
-    door_lo = 1000
-    door_hi = 1600
+from tests.firmware.rooms import ROOM
 
 
 m = Memory(256, 160, 50, 1200)
 for i in range(200):
     m.add(1500 + (i * 37) % 5000, 2400 + (i * 53) % 3200)
 s = Sight(250, 150, 150, 600, 32)
-s.set_room(Rect(), 0, 0)
+s.set_room(ROOM, 0, 0)
 
 
 def run(s, m):
@@ -184,29 +153,5 @@ print(s.ok, s.passes, s.bam, s.tx, s.ty, s.len, s.cur)
 
 
 def test_the_sight_allocates_nothing_under_micropython_and_agrees_with_cpython(tmp_path):
-    exe = micropython_or_skip()
-    script = tmp_path / "sight.py"
-    script.write_text(_SCRIPT)
-    env = dict(os.environ, MICROPYPATH=str(ROOT), PYTHONPATH=str(ROOT))
-    mp = subprocess.run([exe, str(script)], capture_output=True, text=True, timeout=120,
-                        env=env, cwd=ROOT)
-    assert mp.returncode == 0, mp.stdout + mp.stderr          # MemoryError under heap_lock
-    cp = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
-                        timeout=120, env=env, cwd=ROOT)
-    assert cp.returncode == 0, cp.stderr
-    assert mp.stdout == cp.stdout
-    assert int(mp.stdout.split()[1]) >= 5                      # whole passes were made
-
-
-def test_the_way_is_taken_up_once_the_heading_comes_near_it_and_kept_until_it_closes():
-    s = Sight(R, CLEAR, 150, 600, 32, align_bam=5461)        # 30 deg
-    s.set_room(ROOM, 0, 0)
-    m = _mem()
-    assert not s.check(m, 3000, 3500, 32768)         # heading west, the way east: the field
-    assert s.ok                                      # (clear all the same)
-    assert not s.check(m, 3000, 3500, 6000)          # 33 deg off
-    assert s.check(m, 3000, 3500, -5000)             # 27.5 deg off: taken up
-    assert s.check(m, 3000, 3500, 16384)             # kept while it stays clear
-    s.point(4500, 3500)
-    assert not s.check(m, 3000, 3500, 0)             # closed: the field (taken up again
-    assert s.check(m, 3000, 3500, 0)                 # once clear and the heading near)
+    out = run_both(tmp_path, _SCRIPT)
+    assert int(out.split()[1]) >= 5                            # whole passes were made

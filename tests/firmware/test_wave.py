@@ -2,31 +2,14 @@
 
 import heapq
 import math
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 from hypothesis import given, settings, strategies as st
 
 from firmware.wave import Wave, _FAR, _TIGHT
-from tests.mp import micropython_or_skip
+from tests.firmware.rooms import ROOM, Rect
+from tests.mp import HEAP_LOCK, run_both
 
-ROOT = Path(__file__).resolve().parents[2]
 R = 250
-
-
-class _Rect:
-    """What Wave.set_room reads of the guard: the configuration rectangle [mm] and door."""
-
-    def __init__(self, x0, y0, x1, y1, side=-1, lo=0, hi=0):
-        self.x0, self.y0, self.x1, self.y1 = x0, y0, x1, y1
-        self.door_side, self.door_lo, self.door_hi = side, lo, hi
-
-
-# a 6 x 4 m room at (1, 2) m; its configuration rectangle is R in from each wall; the door
-# is on the east wall (side 0), 1.0-1.6 m along it
-ROOM = _Rect(1250, 2250, 6750, 5750, 0, 1000, 1600)
 
 
 def _wave(rect=ROOM, goal=(0, 0), cap=6000):
@@ -62,7 +45,7 @@ def _clear(path, points):
 def test_the_grid_covers_the_room_in_100_mm_nodes_and_coarsens_only_past_its_capacity():
     w = _wave()
     assert w.cell == 100 and (w.nx, w.ny) == (56, 36)
-    big = _Rect(0, 0, 13900, 7500, 0, 0, 600)            # a 14.4 x 8 m hall
+    big = Rect(0, 0, 13900, 7500, 0, 0, 600)            # a 14.4 x 8 m hall
     w.set_room(big, 0, 0)
     assert w.cell > 100 and w.nx * w.ny <= 6000
     assert (w.nx - 1) * w.cell <= big.x1 and w.nx * w.cell > big.x1
@@ -178,7 +161,7 @@ def test_a_target_walled_off_gives_no_heading():
 
 
 def test_a_goal_point_is_the_target_when_the_guard_has_no_door():
-    w = _wave(_Rect(1250, 2250, 6750, 5750), goal=(3000, 5000))
+    w = _wave(Rect(1250, 2250, 6750, 5750), goal=(3000, 5000))
     path = _drive(w, 6000, 2500, goal=(3000, 5000))
     assert math.dist(path[-1], (3000, 5000)) <= 50
 
@@ -237,31 +220,16 @@ def _reference(w):
 @given(st.lists(st.tuples(st.integers(1000, 7000), st.integers(2000, 6000)), max_size=60),
        st.booleans())
 def test_the_two_queue_wave_gives_the_distances_of_dijkstra_with_a_heap(points, goal):
-    w = _wave(_Rect(1250, 2250, 6750, 5750), (4000, 4000)) if goal else _wave()
+    w = _wave(Rect(1250, 2250, 6750, 5750), (4000, 4000)) if goal else _wave()
     for p in points:
         w.mark(*p)
     w.plan()
     assert list(w.dist[:w.nx * w.ny]) == _reference(w)
 
 
-_SCRIPT = """\
-try:
-    import micropython
-except ImportError:
-    class micropython:
-        heap_lock = staticmethod(lambda: None)
-        heap_unlock = staticmethod(lambda: None)
+_SCRIPT = HEAP_LOCK + """\
 from firmware.wave import Wave
-
-
-class Rect:
-    x0 = 1250
-    y0 = 2250
-    x1 = 6750
-    y1 = 5750
-    door_side = 0
-    door_lo = 1000
-    door_hi = 1600
+from tests.firmware.rooms import ROOM
 
 
 def run(w):
@@ -272,7 +240,7 @@ def run(w):
 
 
 w = Wave(6000, 250, 150, 30)
-w.set_room(Rect(), 0, 0)
+w.set_room(ROOM, 0, 0)
 ok = 0
 micropython.heap_lock()
 ok = run(w)
@@ -282,14 +250,4 @@ print(ok, w.plans, w.bam, w.ax, w.ay, sum(w.dist[k] for k in range(w.nx * w.ny) 
 
 
 def test_the_wave_allocates_nothing_under_micropython_and_agrees_with_cpython(tmp_path):
-    exe = micropython_or_skip()
-    script = tmp_path / "wave.py"
-    script.write_text(_SCRIPT)
-    env = dict(os.environ, MICROPYPATH=str(ROOT), PYTHONPATH=str(ROOT))
-    mp = subprocess.run([exe, str(script)], capture_output=True, text=True, timeout=120,
-                        env=env, cwd=ROOT)
-    assert mp.returncode == 0, mp.stdout + mp.stderr          # MemoryError under heap_lock
-    cp = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120,
-                        env=env, cwd=ROOT)
-    assert cp.returncode == 0, cp.stderr
-    assert mp.stdout == cp.stdout and mp.stdout.startswith("1 1 ")
+    assert run_both(tmp_path, _SCRIPT).startswith("1 1 ")
