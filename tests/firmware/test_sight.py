@@ -155,3 +155,17 @@ print(s.ok, s.passes, s.bam, s.tx, s.ty, s.len, s.cur)
 def test_the_sight_allocates_nothing_under_micropython_and_agrees_with_cpython(tmp_path):
     out = run_both(tmp_path, _SCRIPT)
     assert int(out.split()[1]) >= 5                            # whole passes were made
+
+
+def test_the_way_is_taken_up_once_the_heading_comes_near_it_and_kept_until_it_closes():
+    s = Sight(R, CLEAR, 150, 600, 32, align_bam=5461)        # 30 deg
+    s.set_room(ROOM, 0, 0)
+    m = _mem()
+    assert not s.check(m, 3000, 3500, 32768)         # heading west, the way east: the field
+    assert s.ok                                      # (clear all the same)
+    assert not s.check(m, 3000, 3500, 6000)          # 33 deg off
+    assert s.check(m, 3000, 3500, -5000)             # 27.5 deg off: taken up
+    assert s.check(m, 3000, 3500, 16384)             # kept while it stays clear
+    s.point(4500, 3500)
+    assert not s.check(m, 3000, 3500, 0)             # closed: the field (taken up again
+    assert s.check(m, 3000, 3500, 0)                 # once clear and the heading near)
