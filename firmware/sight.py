@@ -1,11 +1,11 @@
-"""Line of sight: straight to the target while nothing remembered lies near the way.
+"""The straight way: to the target in a line while nothing remembered lies near it.
 
 The room field's walls are level lines of phi, so its descent leaves every wall at right
 angles and bends toward the door: in a room with no obstacle at all the field's path is
 7 % longer than the straight line at the suite's median, and up to 57 % longer where the
-start lies near the door's own wall (docs/navigation.md section 3). Where the segment
-from the centre to the target keeps every remembered obstacle point, and every point of the
-unseen frontier (firmware/seen.py), more than ``R + clear_mm`` from the centre, the AGV
+start lies near the door's own wall (docs/navigation.md section 4, "The straight way"; off
+by default, cfg.sight, for what it costs on the suite). Where the segment from the centre
+to the target keeps every remembered obstacle point, and every point of the unseen frontier (firmware/seen.py), more than ``R + clear_mm`` from the centre, the AGV
 drives that segment; elsewhere it follows the field, charges and all. The room is a
 rectangle and the target lies on its configuration rectangle (a point of the door's span,
 ``inset_mm`` in from the span's ends, or the goal point), so the segment keeps off the
@@ -16,7 +16,9 @@ spread: ``per_step`` points a step, round the memory and the frontier, and the w
 (``ok``) once a whole pass found nothing near it. A point remembered in between (``point``)
 is checked at once against the segment of that step. The AGV drives the segment it checks,
 so a pass's early points were checked against a segment that lies within a few cm of the
-later ones (clear_mm covers it).
+later ones (clear_mm covers it). The way is taken up once the AGV's heading is within
+``align_bam`` of it (a turn from the field's heading onto it just past an obstacle, and back
+when the fan finds more of it, is not), and kept until it closes.
 
 Units: positions [mm] (Q0, rooms < 32 m), unit vectors Q14, headings [BAM]. Nothing
 allocates after ``__init__``.
@@ -41,7 +43,11 @@ class Sight:
     :param turn_mm: outside the door's cone, the aim lies this far from the target on
         the cone's edge [mm]
     :param per_step: points checked a step
-    :param near_mm: a point this near the rim closes the way too [mm] (0: off)"""
+    :param near_mm: a point this near the rim closes the way too [mm] (0: off)
+    :param reopen_mm: once the way closed in a leg, near_mm becomes this [mm]; 0: it stays
+        closed to the leg's end; -1: near_mm
+    :param align_bam: the way is taken up once the heading is this near it [BAM]; 0: at
+        once"""
 
     def __init__(self, radius_mm, clear_mm, inset_mm, turn_mm, per_step, near_mm=0,
                  reopen_mm=-1, align_bam=0):
