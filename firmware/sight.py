@@ -5,11 +5,12 @@ angles and bends toward the door: in a room with no obstacle at all the field's 
 7 % longer than the straight line at the suite's median, and up to 57 % longer where the
 start lies near the door's own wall (docs/navigation.md section 4, "The straight way"; off
 by default, cfg.sight, for what it costs on the suite). Where the segment from the centre
-to the target keeps every remembered obstacle point, and every point of the unseen frontier (firmware/seen.py), more than ``R + clear_mm`` from the centre, the AGV
-drives that segment; elsewhere it follows the field, charges and all. The room is a
-rectangle and the target lies on its configuration rectangle (a point of the door's span,
-``inset_mm`` in from the span's ends, or the goal point), so the segment keeps off the
-walls as the centre does.
+to the target keeps every remembered obstacle point, and every point of the unseen frontier
+(firmware/seen.py), more than ``R + clear_mm`` from the centre, the AGV drives that
+segment; elsewhere it follows the field, charges and all. The room is a rectangle and the
+target lies on its configuration rectangle (a point of the door's span, ``inset_mm`` in
+from the span's ends, or the goal point), so the segment keeps off the walls as the centre
+does.
 
 Checking every point each step would cost as much as the field's charges do, so the check is
 spread: ``per_step`` points a step, round the memory and the frontier, and the way is clear
