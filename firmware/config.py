@@ -145,10 +145,6 @@ class Config:
         #                                 ends [mm]
         self.sight_turn_mm = 600        # a centre outside the 45 deg cone over that target
         #                                 first aims at the cone's edge this far from it [mm]
-        self.sight_near_mm = 0          # ... and a point this near the rim closes it [mm]
-        self.sight_reopen_mm = -1       # once closed in a leg, it opens again only with no
-        #                                 point this near the rim [mm]; 0: never; -1: as
-        #                                 sight_near_mm
         self.sight_align_bam = 8192     # taken up once the heading is this near the
         #                                 way's [BAM] (45 deg); 0: at once
         self.sight_points = 32          # points checked a step (a pass over the memory

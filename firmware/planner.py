@@ -94,8 +94,8 @@ class Planner:
                          cfg.wave_idle_s * 1000 // cfg.period_ms,
                          cfg.wave_budget) if cfg.wave else None
         self.sight = Sight(cfg.radius_mm, cfg.sight_clear_mm, cfg.sight_inset_mm,
-                           cfg.sight_turn_mm, cfg.sight_points, cfg.sight_near_mm,
-                           cfg.sight_reopen_mm, cfg.sight_align_bam) if cfg.sight else None
+                           cfg.sight_turn_mm, cfg.sight_points,
+                           cfg.sight_align_bam) if cfg.sight else None
         self.recall = Recall(len(image.rooms), cfg)     # obstacle memory across trips
         self.odo = Odometry(cfg)
         self.ctl = Control(cfg)
@@ -626,7 +626,8 @@ class Planner:
                     f.plain = esc.strict
                     if esc.give_up:
                         self._give_up()
-                sg = self.sight
+                sg = self.sight         # (its pass goes on in FOLLOW too: clear or not
+                #                         at the first GO step after it)
                 if sg is not None and sg.check(self.mem, x // 1000, y // 1000, th) \
                         and not follow and not esc.strict:
                     self.want_bam = sg.bam      # nothing known near the straight way

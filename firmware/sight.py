@@ -44,19 +44,11 @@ class Sight:
     :param turn_mm: outside the door's cone, the aim lies this far from the target on
         the cone's edge [mm]
     :param per_step: points checked a step
-    :param near_mm: a point this near the rim closes the way too [mm] (0: off)
-    :param reopen_mm: once the way closed in a leg, near_mm becomes this [mm]; 0: it stays
-        closed to the leg's end; -1: near_mm
     :param align_bam: the way is taken up once the heading is this near it [BAM]; 0: at
         once"""
 
-    def __init__(self, radius_mm, clear_mm, inset_mm, turn_mm, per_step, near_mm=0,
-                 reopen_mm=-1, align_bam=0):
+    def __init__(self, radius_mm, clear_mm, inset_mm, turn_mm, per_step, align_bam=0):
         self.r = radius_mm + clear_mm      # centre to point, at least [mm]
-        self.rn = radius_mm + near_mm if near_mm > 0 else 0   # ... and from the centre
-        self.reopen = reopen_mm
-        self.rr = radius_mm + reopen_mm if reopen_mm > 0 else self.rn   # ... once closed
-        self.closed = 0                    # 1: the way was closed in this leg
         self.align = align_bam             # taken up once the heading is this near [BAM]
         self.on = 0                        # 1: taken up (until the way closes)
         self.inset = inset_mm
@@ -104,7 +96,6 @@ class Sight:
         self.cur = 0
         self.clean = 1
         self.cone = 0
-        self.closed = 0
         self.on = 0
 
     def _aim(self, x_mm, y_mm):
@@ -156,9 +147,6 @@ class Sight:
         """1 when the point (px, py) [mm] lies within r of this step's segment."""
         wx = px_mm - self.cx
         wy = py_mm - self.cy
-        r = self.rr if self.closed else self.rn
-        if -r < wx < r and -r < wy < r and wx * wx + wy * wy < r * r:
-            return 1                    # beside the AGV: the field goes round it
         r = self.r
         p = (wy * self.ux - wx * self.uy) >> 14          # across the segment [mm]
         if p >= r or p <= -r:
@@ -178,7 +166,6 @@ class Sight:
             self.ok = 0
             self.on = 0
             self.clean = 0
-            self.closed = 1
 
     def check(self, mem, x_mm, y_mm, th_bam=0):
         """This step's target from the centre (x, y) [mm] and per_step more points of the
@@ -187,9 +174,6 @@ class Sight:
         :return: 1 when the way is clear and taken up (then drive bam): taken up once the
             heading is within align of it, kept until it closes"""
         self._aim(x_mm, y_mm)
-        if self.closed and self.reopen == 0:
-            self.on = 0
-            return 0                    # closed once: the field to the leg's end
         n = mem.n
         total = n + mem.nf
         k = self.cur
@@ -204,7 +188,6 @@ class Sight:
             if hit:
                 self.clean = 0
                 self.ok = 0
-                self.closed = 1
             k += 1
         if k >= total:
             self.ok = self.clean        # a whole pass: clear if it found nothing
