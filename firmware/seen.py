@@ -33,7 +33,8 @@ class Seen:
     """:param nbytes: the bit array [bytes] (8 cells each); :param cell_mm: the smallest
     cell side [mm]"""
 
-    def __init__(self, nbytes=8192, cell_mm=50):
+    def __init__(self, nbytes=8192, cell_mm=50, inner=0):
+        self.inner = inner             # 1: a ray sees a cell only through its inner half
         self.bits = bytearray(nbytes)
         self.cap = nbytes * 8          # cells
         self.cell0 = cell_mm
@@ -84,8 +85,39 @@ class Seen:
 
     def ray(self, ox_mm, oy_mm, ux_q14, uy_q14, free_mm):
         """A ray from (ox, oy) [mm] along (ux, uy) (Q14) found nothing for free_mm: every
-        cell it crosses is seen (sampled each half cell)."""
-        self._line(ox_mm, oy_mm, ux_q14, uy_q14, 0, free_mm)
+        cell it crosses is seen (sampled each half cell); with ``inner``, every cell whose
+        inner half it crosses (sampled each quarter cell): a ray that clips a cell's edge
+        says little of the cell, an obstacle's corner may lie in its other part."""
+        if self.inner:
+            self._inner(ox_mm, oy_mm, ux_q14, uy_q14, free_mm)
+        else:
+            self._line(ox_mm, oy_mm, ux_q14, uy_q14, 0, free_mm)
+
+    def _inner(self, ox_mm, oy_mm, ux_q14, uy_q14, d1_mm):
+        """``ray`` with ``inner``: the points each quarter cell that lie in a cell's inner
+        half (a quarter cell from each of its sides) mark the cell."""
+        c = self.cell
+        q = c >> 2
+        hi = c - q
+        nx = self.nx
+        ny = self.ny
+        b = self.bits
+        x0 = ox_mm - self.x0
+        y0 = oy_mm - self.y0
+        d = 0
+        while d <= d1_mm:
+            x = x0 + ((d * ux_q14) >> 14)
+            y = y0 + ((d * uy_q14) >> 14)
+            d += q
+            u = x % c
+            v = y % c
+            if u < q or u >= hi or v < q or v >= hi:
+                continue
+            i = x // c
+            j = y // c
+            if i >= 0 and i < nx and j >= 0 and j < ny:
+                k = j * nx + i
+                b[k >> 3] |= 1 << (k & 7)
 
     def _line(self, ox_mm, oy_mm, ux_q14, uy_q14, d0_mm, d1_mm):
         """Mark the points from (ox, oy) [mm] along (ux, uy) (Q14), d0 to d1 [mm] from

@@ -1,11 +1,13 @@
-"""Cost of the escape's wavefront (firmware/wave.py) and of the straight way's check
-(firmware/sight.py) under the real MicroPython and CPython.
+"""Cost of the escape's wavefront (firmware/wave.py), of the straight way's check
+(firmware/sight.py) and of the seen grid's rays (firmware/seen.py) under the real
+MicroPython and CPython.
 
 For rooms of the suite's sizes and numbers of remembered points, runs scripts/mp/wave_timer.py
 under both interpreters and prints the median time of a whole plan, of one control step's
 share of a plan spread over steps (``wave_budget`` expansions), how many steps such a plan
 takes, of ``heading`` with the plan done, and of one step's ``Sight.check``
-(``sight_points`` points of its pass). A PC's MicroPython is no MCU: scale by the
+(``sight_points`` points of its pass), and of one step's rays over the seen grid (the
+stick's ``sensors`` rays of ``range_max_mm``; plain, and with ``seen_inner``). A PC's MicroPython is no MCU: scale by the
 ratio of your board's MicroPython speed to this PC's (docs/navigation.md, "Cost of a control
 step").
 
@@ -47,14 +49,16 @@ def main() -> int:
     print(f"wave_budget = {a.budget} expansions a step; medians of {a.repeats} repeats")
     print(f"{'room':<18} {'points':>6} {'nodes':>5} {'cell':>4} "
           f"{'plan MP / CPy [ms]':>19} {'step MP / CPy [us]':>19} {'steps':>5} "
-          f"{'heading MP / CPy [us]':>22} {'sight MP / CPy [us]':>20}")
+          f"{'heading MP / CPy [us]':>22} {'sight MP / CPy [us]':>20} "
+          f"{'rays MP plain / inner [us]':>27}")
     for name, length, width in ROOMS:
         for points in POINTS:
             m = _time([mp], length, width, points, a.budget, a.repeats, env)
             c = _time([sys.executable], length, width, points, a.budget, a.repeats, env)
             print(f"{name:<18} {points:>6} {m[0]:>5} {m[1]:>4} "
                   f"{m[2] / 1000:>9.1f} / {c[2] / 1000:<7.1f} {m[3]:>9} / {c[3]:<7} "
-                  f"{m[4]:>5} {m[5]:>11} / {c[5]:<8} {m[6]:>9} / {c[6]:<8}")
+                  f"{m[4]:>5} {m[5]:>11} / {c[5]:<8} {m[6]:>9} / {c[6]:<8} "
+                  f"{m[7]:>13} / {m[8]:<9}")
     return 0
 
 

@@ -1,9 +1,11 @@
-"""Times firmware/wave.py, and firmware/sight.py's check, under the interpreter that runs it
-(MicroPython or CPython).
+"""Times firmware/wave.py, firmware/sight.py's check and firmware/seen.py's rays under the
+interpreter that runs it (MicroPython or CPython).
 
 Usage: <python> scripts/mp/wave_timer.py LENGTH_MM WIDTH_MM POINTS BUDGET REPEATS
 Prints one line: nodes cell plan_us(median) run_us(median per call) calls heading_us(median)
-sight_us(median of a step's check: cfg.sight_points points of the pass).
+sight_us(median of a step's check: cfg.sight_points points of the pass)
+rays_us rays_inner_us (medians of a step's cfg.sensors rays of range_max_mm over the seen
+grid, plain and with ``seen_inner``).
 The points make two walls across the room (the wave winds round them).
 """
 
@@ -11,7 +13,9 @@ import sys
 import time
 
 from firmware.config import Config
+from firmware.fixmath import cos_q14, sin_q14
 from firmware.memory import Memory
+from firmware.seen import Seen
 from firmware.sight import Sight
 from firmware.wave import Wave
 
@@ -96,8 +100,21 @@ def main():
         t = ticks()
         sg.check(mem, x, y)
         sights.append(diff(ticks(), t))
+    rays = []
+    for inner in (0, 1):
+        sn = Seen(c.seen_bytes, c.seen_cell_mm, inner)
+        sn.set_room(0, 0, 0, length, width)
+        times = []
+        for r in range(repeats * 10):
+            th = (r * 6553) & 0xFFFF                      # the fan round the room's middle
+            t = ticks()
+            for i in range(c.sensors):
+                a = th + (i * c.fan_bam) // (c.sensors - 1) - c.fan_bam // 2
+                sn.ray(x, y, cos_q14(a), sin_q14(a), c.range_max_mm)
+            times.append(diff(ticks(), t))
+        rays.append(median(times))
     print(w.nx * w.ny, w.cell, median(plans), median(runs), calls, median(heads),
-          median(sights))
+          median(sights), rays[0], rays[1])
 
 
 main()

@@ -56,6 +56,25 @@ def test_a_ray_marks_what_it_crossed_and_nothing_beyond():
     assert not s.seen(3000 + 200 * ux // 16384, 4000 + 200 * uy // 16384)
 
 
+def test_with_inner_a_ray_that_clips_a_cell_leaves_it_unseen():
+    # L-61 of the suite: a ray from the rim passed 30 mm from a thin wall's end, through
+    # a corner of the cell the end lay in; the cell was taken for seen, the guard knew no
+    # point there, and the flank turned into the wall's end
+    s = Seen(8192, 50, inner=1)
+    s.set_room(0, *ROOM)
+    ux, uy = _unit(45)
+    s.ray(3001, 4001, 0, 16384, 400)                  # north, 1 mm inside cells' west edge
+    assert not any(s.seen(3025, 4000 + d) for d in range(0, 400, 50))
+    s.ray(3025, 4000, 0, 16384, 400)                  # up their middle
+    assert all(s.seen(3025, 4000 + d) for d in range(0, 400, 50))
+    s.ray(3100, 4000, ux, uy, 300)                    # a diagonal through cell centres
+    assert all(s.seen(3100 + d, 4000 + d) for d in (25, 75, 125, 175))
+    assert not s.seen(3150, 4000) and not s.seen(3100, 4050)   # the cells it grazes
+    plain = _seen()
+    plain.ray(3001, 4001, 0, 16384, 400)              # the plain ray takes the clipped cells
+    assert plain.seen(3025, 4200)
+
+
 def test_the_frontier_lies_where_the_seen_disk_ends_and_not_where_a_ray_looked():
     s = _seen()
     s.disk(3000, 4000, 400)                           # taken for free round the AGV
