@@ -87,7 +87,8 @@ class Planner:
                            cfg.charge_images)
         self.stick = Stick(cfg)
         self.mem = Memory(cfg.memory_points, 160, cfg.memory_spacing_mm, 1200)
-        self.seen = Seen(cfg.seen_bytes, cfg.seen_cell_mm, cfg.seen_inner) if cfg.seen_cell_mm > 0 else None
+        self.seen = (Seen(cfg.seen_bytes, cfg.seen_cell_mm, cfg.seen_inner)
+                     if cfg.seen_cell_mm > 0 else None)
         self.guard = Guard(cfg, self.mem)
         self.esc = Escape(cfg)
         self.wave = Wave(cfg.wave_cells, cfg.radius_mm, cfg.wave_tight_mm, cfg.wave_block_mm,

@@ -11,11 +11,8 @@ virtual points (firmware/memory.py), which the guard and the boundary following 
 remembered ones.
 
 A cell is a coarse record: a ray may cross a corner of it, beside an obstacle that fills
-the rest. With ``inner`` 1, a ray sees only the cells whose inner half (a quarter cell from
-each side) it crosses; with 2, also each frontier point is held half a cell nearer than the
-first unseen sample: the cell before it may be "seen" through a ray that passed beside what
-fills the rest of it. Begun a cell beyond the rim, the point stays at least half a cell
-(the guard's margin) from it.
+the rest. With ``inner`` (``seen_inner``, off by default), a ray sees only the cells whose
+inner half (a quarter cell from each side) it crosses (docs/navigation.md section 4).
 
 The grid covers the room's rectangle (building frame); cells are ``cell_mm`` square, the
 size doubled until the room fits the bit array. Outside the rectangle all is "seen": the
@@ -41,8 +38,7 @@ class Seen:
     cell side [mm]"""
 
     def __init__(self, nbytes=8192, cell_mm=50, inner=0):
-        self.inner = inner             # 1: a ray sees a cell only through its inner half;
-        #                                2: and the frontier is held half a cell nearer
+        self.inner = inner             # 1: a ray sees a cell only through its inner half
         self.bits = bytearray(nbytes)
         self.cap = nbytes * 8          # cells
         self.cell0 = cell_mm
@@ -97,11 +93,11 @@ class Seen:
         inner half it crosses (sampled each quarter cell): a ray that clips a cell's edge
         says little of the cell, an obstacle's corner may lie in its other part."""
         if self.inner:
-            self._inner(ox_mm, oy_mm, ux_q14, uy_q14, 0, free_mm)
+            self._inner(ox_mm, oy_mm, ux_q14, uy_q14, free_mm)
         else:
             self._line(ox_mm, oy_mm, ux_q14, uy_q14, 0, free_mm)
 
-    def _inner(self, ox_mm, oy_mm, ux_q14, uy_q14, d0_mm, d1_mm):
+    def _inner(self, ox_mm, oy_mm, ux_q14, uy_q14, d1_mm):
         """``ray`` with ``inner``: the points each quarter cell that lie in a cell's inner
         half (a quarter cell from each of its sides) mark the cell."""
         c = self.cell
@@ -112,7 +108,7 @@ class Seen:
         b = self.bits
         x0 = ox_mm - self.x0
         y0 = oy_mm - self.y0
-        d = d0_mm
+        d = 0
         while d <= d1_mm:
             x = x0 + ((d * ux_q14) >> 14)
             y = y0 + ((d * uy_q14) >> 14)
@@ -189,11 +185,6 @@ class Seen:
                 px = x_mm + ((d * ux) >> 14)
                 py = y_mm + ((d * uy) >> 14)
                 if not self.seen(px, py):
-                    if self.inner >= 2:
-                        # half a cell nearer: the cell before may be "seen" through
-                        # a ray that passed beside what fills the rest of it
-                        px = x_mm + (((d - h) * ux) >> 14)
-                        py = y_mm + (((d - h) * uy) >> 14)
                     vx[n] = px
                     vy[n] = py
                     n += 1

@@ -75,25 +75,6 @@ def test_with_inner_a_ray_that_clips_a_cell_leaves_it_unseen():
     assert plain.seen(3025, 4200)
 
 
-def test_with_inner_2_the_frontier_is_held_half_a_cell_nearer_and_never_on_the_rim():
-    # U-222 of the suite: a ray passed 1 cm below a U's arm end, through the inner half of
-    # the cell the end filled the rest of; the first unseen cell was the next one up, and
-    # its point lay 4.5 cm beyond the end: backing, the rim met the end
-    pts = {}
-    for inner in (1, 2):
-        s = Seen(8192, 50, inner=inner)
-        s.set_room(0, *ROOM)
-        s.disk(3000, 4000, 400)
-        s.body(3000, 4000, 250)
-        vx, vy = [0] * 48, [0] * 48
-        n = s.frontier(3000, 4000, 250, 300, vx, vy)
-        assert n == 32
-        pts[inner] = [math.hypot(vx[k] - 3000, vy[k] - 4000) for k in range(n)]
-    for far, near in zip(pts[1], pts[2]):
-        assert abs(far - near - 25) <= 1.5                     # half a cell nearer
-        assert near >= 250 + 25 - 1                            # the margin from the rim
-
-
 def test_the_frontier_lies_where_the_seen_disk_ends_and_not_where_a_ray_looked():
     s = _seen()
     s.disk(3000, 4000, 400)                           # taken for free round the AGV
