@@ -58,3 +58,29 @@ def test_following_a_face_past_its_last_seen_point_does_not_touch_its_corner():
     o = _reach("box-369", ROOM_369, (2.661, 3.439, -85.5), BOXES_369, 369, 93.0)
     assert o.reached, o
     assert o.collisions == 0 and o.min_clearance_m > 0.0, o
+
+
+# the suite's L-61 (scenario 54), with the straight way on (sight=1): backing out of an L's
+# wedge, the right flank came round to a thin arm's end that no ray had hit. A ray had
+# passed 3 cm from it, through a corner of the 50 mm cell it lay in: the cell counted as
+# seen, no frontier point was held there, and the flank met the end 27 mm deep. With
+# seen_inner a ray sees only the cells whose inner half it crosses.
+ROOM_61 = parse_floorplan({
+    "name": "L-61", "rooms": [{"id": "room", "x": 0.0, "y": 0.0, "length": 3.37,
+                               "width": 3.15}],
+    "doors": [{"id": "door", "rooms": ["room"], "x": 0.0, "y": 1.98, "width": 0.99}]}, "L-61")
+L_61 = (Polygon(((1.159, 1.87), (2.071, 1.042), (2.14, 1.118), (1.304, 1.877),
+                 (2.201, 2.864), (2.125, 2.933))),)
+
+
+def test_with_seen_inner_a_cell_a_ray_only_clipped_still_holds_the_flank_off():
+    def tune(cfg):
+        cfg.sight = 1
+        cfg.seen_inner = 1
+
+    scn = Scenario("L-61", "L-61.toml", ROOM_61, Start("room", 2.971, 1.652, 61.3),
+                   (DoorOrder("door"),), L_61,
+                   SimSettings(seed=61, time_limit_s=83.0, sensor_noise_m=0.005))
+    (o,) = run_scenario(scn, tune=tune).orders
+    assert o.reached, o
+    assert o.collisions == 0 and o.min_clearance_m > 0.0, o
