@@ -69,7 +69,8 @@ class Config:
         #                                 is occupied (firmware/seen.py): a grid of this
         #                                 cell side over the room [mm]; 0: off
         self.seen_inner = 0             # 1: a ray sees only the cells whose inner half it
-        #                                 crosses (firmware/seen.py; docs/bench.md 6)
+        #                                 crosses, 2: whose middle third (firmware/seen.py;
+        #                                 docs/bench.md 6)
         self.seen_bytes = 8192          # the grid's bit array [bytes] (cells double in
         #                                 size until the room fits)
         self.seen_look_mm = 300         # unseen cells are looked for this far from the rim [mm]

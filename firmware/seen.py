@@ -12,7 +12,8 @@ remembered ones.
 
 A cell is a coarse record: a ray may cross a corner of it, beside an obstacle that fills
 the rest. With ``inner`` (``seen_inner``, off by default), a ray sees only the cells whose
-inner half (a quarter cell from each side) it crosses (docs/navigation.md section 4).
+inner half (a quarter cell from each side) it crosses; with 2, whose middle third
+(docs/navigation.md section 4).
 
 The grid covers the room's rectangle (building frame); cells are ``cell_mm`` square, the
 size doubled until the room fits the bit array. Outside the rectangle all is "seen": the
@@ -38,7 +39,8 @@ class Seen:
     cell side [mm]"""
 
     def __init__(self, nbytes=8192, cell_mm=50, inner=0):
-        self.inner = inner             # 1: a ray sees a cell only through its inner half
+        self.inner = inner             # 1: a ray sees a cell only through its inner half,
+        #                                2: only through its middle third
         self.bits = bytearray(nbytes)
         self.cap = nbytes * 8          # cells
         self.cell0 = cell_mm
@@ -99,10 +101,12 @@ class Seen:
 
     def _inner(self, ox_mm, oy_mm, ux_q14, uy_q14, d1_mm):
         """``ray`` with ``inner``: the points each quarter cell that lie in a cell's inner
-        half (a quarter cell from each of its sides) mark the cell."""
+        half (a quarter cell from each of its sides; with ``inner`` 2 its middle third, a
+        third from each side) mark the cell."""
         c = self.cell
         q = c >> 2
-        hi = c - q
+        lo = q if self.inner < 2 else c // 3     # the inner part's margin [mm]
+        hi = c - lo
         nx = self.nx
         ny = self.ny
         b = self.bits
@@ -115,7 +119,7 @@ class Seen:
             d += q
             u = x % c
             v = y % c
-            if u < q or u >= hi or v < q or v >= hi:
+            if u < lo or u >= hi or v < lo or v >= hi:
                 continue
             i = x // c
             j = y // c

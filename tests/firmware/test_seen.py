@@ -75,6 +75,18 @@ def test_with_inner_a_ray_that_clips_a_cell_leaves_it_unseen():
     assert plain.seen(3025, 4200)
 
 
+def test_with_inner_2_only_a_ray_through_a_cells_middle_third_sees_it():
+    # U-222 of the suite: a ray passed 1 cm below a U's arm end, inside the inner half of
+    # the cell the end filled the rest of
+    for inner, seen in ((1, True), (2, False)):
+        s = Seen(8192, 50, inner=inner)
+        s.set_room(0, *ROOM)
+        s.ray(3000, 4014, 16384, 0, 400)              # east, 14 mm above cells' south edge
+        assert all(s.seen(3025 + d, 4025) == seen for d in range(0, 350, 50)), inner
+    s.ray(3000, 4025, 16384, 0, 400)                  # along their middle
+    assert all(s.seen(3025 + d, 4025) for d in range(0, 350, 50))
+
+
 def test_the_frontier_lies_where_the_seen_disk_ends_and_not_where_a_ray_looked():
     s = _seen()
     s.disk(3000, 4000, 400)                           # taken for free round the AGV
@@ -147,3 +159,32 @@ def test_the_local_frontier_allocates_nothing_under_micropython_and_agrees(tmp_p
     kept = eval(kept)                                 # noqa: S307 - our own script's list
     assert 0 < int(n) == len(kept) < 32
     assert all(x >= 3200 for x, _y in kept)           # within 300 mm of the wall, no more
+
+
+_RAYS = HEAP_LOCK + """\
+from firmware.fixmath import cos_q14, sin_q14
+from firmware.seen import Seen
+
+
+
+def fan(s):
+    for k in range(7):                                 # a fan of 7 rays, 15 deg apart
+        a = 2731 * k - 8192
+        s.ray(3000 + 7 * k, 4000 + 3 * k, cos_q14(a), sin_q14(a), 800)
+
+
+out = []
+for inner in (0, 1, 2):
+    s = Seen(8192, 50, inner)
+    s.set_room(0, 1000, 2000, 6000, 4000)
+    micropython.heap_lock()
+    fan(s)
+    micropython.heap_unlock()
+    out.append(sum(bin(b).count("1") for b in s.bits))
+print(out)
+"""
+
+
+def test_the_rays_allocate_nothing_under_micropython_and_agree(tmp_path):
+    cells = eval(run_both(tmp_path, _RAYS, 60))       # noqa: S307 - our own script's list
+    assert cells[0] > cells[1] > cells[2] > 0           # each rule sees fewer of the cells
