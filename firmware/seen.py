@@ -45,6 +45,7 @@ class Seen:
         self.cap = nbytes * 8          # cells
         self.cell0 = cell_mm
         self.cell = cell_mm            # this room's cell side [mm]
+        self.lo = 0                    # a ray marks a cell only this far inside it [mm]
         self.x0 = 0                    # the grid's corner, building frame [mm]
         self.y0 = 0
         self.nx = 0                    # cells across (x) and along (y)
@@ -63,6 +64,7 @@ class Seen:
         while ((l_mm + c - 1) // c) * ((w_mm + c - 1) // c) > self.cap:
             c *= 2
         self.cell = c
+        self.lo = 0 if not self.inner else (c >> 2 if self.inner == 1 else c // 3)
         self.x0 = x_mm
         self.y0 = y_mm
         self.nx = (l_mm + c - 1) // c
@@ -92,46 +94,18 @@ class Seen:
     def ray(self, ox_mm, oy_mm, ux_q14, uy_q14, free_mm):
         """A ray from (ox, oy) [mm] along (ux, uy) (Q14) found nothing for free_mm: every
         cell it crosses is seen (sampled each half cell); with ``inner``, every cell whose
-        inner half it crosses (sampled each quarter cell): a ray that clips a cell's edge
-        says little of the cell, an obstacle's corner may lie in its other part."""
-        if self.inner:
-            self._inner(ox_mm, oy_mm, ux_q14, uy_q14, free_mm)
-        else:
-            self._line(ox_mm, oy_mm, ux_q14, uy_q14, 0, free_mm)
+        inner half (middle third) it crosses (sampled each quarter cell): a ray that clips
+        a cell's edge says little of the cell, an obstacle's corner may lie in its other
+        part."""
+        self._line(ox_mm, oy_mm, ux_q14, uy_q14, 0, free_mm, self.lo)
 
-    def _inner(self, ox_mm, oy_mm, ux_q14, uy_q14, d1_mm):
-        """``ray`` with ``inner``: the points each quarter cell that lie in a cell's inner
-        half (a quarter cell from each of its sides; with ``inner`` 2 its middle third, a
-        third from each side) mark the cell."""
-        c = self.cell
-        q = c >> 2
-        lo = q if self.inner < 2 else c // 3     # the inner part's margin [mm]
-        hi = c - lo
-        nx = self.nx
-        ny = self.ny
-        b = self.bits
-        x0 = ox_mm - self.x0
-        y0 = oy_mm - self.y0
-        d = 0
-        while d <= d1_mm:
-            x = x0 + ((d * ux_q14) >> 14)
-            y = y0 + ((d * uy_q14) >> 14)
-            d += q
-            u = x % c
-            v = y % c
-            if u < lo or u >= hi or v < lo or v >= hi:
-                continue
-            i = x // c
-            j = y // c
-            if i >= 0 and i < nx and j >= 0 and j < ny:
-                k = j * nx + i
-                b[k >> 3] |= 1 << (k & 7)
-
-    def _line(self, ox_mm, oy_mm, ux_q14, uy_q14, d0_mm, d1_mm):
+    def _line(self, ox_mm, oy_mm, ux_q14, uy_q14, d0_mm, d1_mm, lo=0):
         """Mark the points from (ox, oy) [mm] along (ux, uy) (Q14), d0 to d1 [mm] from
-        it, each half cell (``mark`` inline: the step's hottest loop)."""
+        it, each half cell; with lo > 0 each quarter cell, and only those at least lo [mm]
+        inside their cell from each side (``mark`` inline: the step's hottest loop)."""
         c = self.cell
-        h = c >> 1
+        h = c >> 1 if lo == 0 else c >> 2
+        hi = c - lo
         nx = self.nx
         ny = self.ny
         b = self.bits
@@ -139,12 +113,19 @@ class Seen:
         y0 = oy_mm - self.y0
         d = d0_mm
         while d <= d1_mm:
-            i = (x0 + ((d * ux_q14) >> 14)) // c
-            j = (y0 + ((d * uy_q14) >> 14)) // c
+            x = x0 + ((d * ux_q14) >> 14)
+            y = y0 + ((d * uy_q14) >> 14)
+            d += h
+            if lo:
+                u = x % c
+                v = y % c
+                if u < lo or u >= hi or v < lo or v >= hi:
+                    continue
+            i = x // c
+            j = y // c
             if i >= 0 and i < nx and j >= 0 and j < ny:
                 k = j * nx + i
                 b[k >> 3] |= 1 << (k & 7)
-            d += h
 
     def disk(self, x_mm, y_mm, r_mm):
         """Every cell whose centre lies within r_mm of (x, y) [mm] is seen: what is taken

@@ -166,7 +166,6 @@ from firmware.fixmath import cos_q14, sin_q14
 from firmware.seen import Seen
 
 
-
 def fan(s):
     for k in range(7):                                 # a fan of 7 rays, 15 deg apart
         a = 2731 * k - 8192
