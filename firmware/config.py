@@ -68,9 +68,9 @@ class Config:
         self.seen_cell_mm = 50          # near a remembered point, space no ray has crossed
         #                                 is occupied (firmware/seen.py): a grid of this
         #                                 cell side over the room [mm]; 0: off
-        self.seen_inner = 0             # 1: a ray sees only the cells whose inner half it
-        #                                 crosses, 2: whose middle third (firmware/seen.py;
-        #                                 docs/bench.md 6)
+        self.seen_inner = 2             # 2: a ray sees only the cells whose middle third it
+        #                                 crosses, 1: whose inner half, 0: every cell it
+        #                                 touches (firmware/seen.py; docs/bench.md 6)
         self.seen_bytes = 8192          # the grid's bit array [bytes] (cells double in
         #                                 size until the room fits)
         self.seen_look_mm = 300         # unseen cells are looked for this far from the rim [mm]
@@ -126,7 +126,7 @@ class Config:
         self.wave_cells = 6000          # nodes at most (7 bytes each)
         self.wave_tight_mm = 150        # a node whose rim comes this close to a point or a
         #                                 wall costs _TIGHT (firmware/wave.py) [mm]
-        self.wave_block_mm = 30         # ... this close: blocked [mm]
+        self.wave_block_mm = 50         # ... this close: blocked [mm]
         self.wave_budget = 100          # node expansions a step carries a plan on (~0.7 ms
         #                                 under the unix port's MicroPython here; a plan
         #                                 of n nodes takes ~n / 100 steps, the AGV steering
@@ -139,10 +139,10 @@ class Config:
         self.wave_stay = 0              # 1: once on the wave, stay on it to the leg's end
         # the straight way (firmware/sight.py): where no remembered point (nor unseen
         # frontier) lies near the straight way to the target, the AGV drives it instead of
-        # the field's bent descent (in GO, not in the strict GO after a closed loop). Off by
-        # default: on the suite it shortens the median path ratio to 1.195 but costs 3
-        # successes and 2 contact runs (docs/bench.md section 6)
-        self.sight = 0                  # 1: on; 0: the field everywhere, as the paper
+        # the field's bent descent (in GO, not in the strict GO after a closed loop). On
+        # the suite, toward doors only, with seen_inner 2 and wave_block_mm 50, it brings
+        # the median path ratio from 1.216 to 1.199 (docs/bench.md section 6)
+        self.sight = 1                  # 1: on; 0: the field everywhere, as the paper
         self.sight_clear_mm = 150       # rim clearance the straight way keeps [mm]
         self.sight_inset_mm = 150       # the door's target this far in from its span's
         #                                 ends [mm]
@@ -152,6 +152,8 @@ class Config:
         #                                 way's [BAM] (45 deg); 0: at once
         self.sight_points = 32          # points checked a step (a pass over the memory
         #                                 takes memory_points / this steps)
+        self.sight_goal = 0             # 1: also toward the goal point; 0: toward doors
+        #                                 only (the goal field's descent is near straight)
         self.period_ms = 20
         # supervision of the other nodes (docs/can-bus.md): their heartbeats, E2E-checked
         self.hb_timeout_periods = 5     # a node is lost after this many SYNCs without a valid

@@ -629,7 +629,8 @@ class Planner:
                         self._give_up()
                 sg = self.sight         # (its pass goes on in FOLLOW too: clear or not
                 #                         at the first GO step after it)
-                if sg is not None and sg.check(self.mem, x // 1000, y // 1000, th) \
+                if sg is not None and (self.phase != PH_GOAL or self.cfg.sight_goal) \
+                        and sg.check(self.mem, x // 1000, y // 1000, th) \
                         and not follow and not esc.strict:
                     self.want_bam = sg.bam      # nothing known near the straight way
             if self.state != P.STATE_DRIVING:

@@ -11,7 +11,7 @@ import pytest
 
 from host.floorplan import parse_floorplan
 from sim.runner import run_scenario
-from sim.scenario import Circle, DoorOrder, Scenario, SimSettings, Start
+from sim.scenario import Circle, DoorOrder, PointOrder, Scenario, SimSettings, Start
 from sim.shortest import shortest_path
 
 ROOM_287 = parse_floorplan({
@@ -21,17 +21,19 @@ ROOM_287 = parse_floorplan({
     "none-287")
 
 
-def _scenario(obstacles=()):
+def _scenario(obstacles=(), order=DoorOrder("door")):
     return Scenario("none-287", "none-287.toml", ROOM_287, Start("room", 2.626, 1.489, -177.6),
-                    (DoorOrder("door"),), obstacles,
+                    (order,), obstacles,
                     SimSettings(seed=287, time_limit_s=82.0, sensor_noise_m=0.005))
 
 
-def _run(scn, sight, align_bam=None):
+def _run(scn, sight, align_bam=None, goal=None):
     def tune(cfg):
         cfg.sight = sight
         if align_bam is not None:
             cfg.sight_align_bam = align_bam
+        if goal is not None:
+            cfg.sight_goal = goal
     (o,) = run_scenario(scn, tune=tune).orders
     assert o.reached and o.collisions == 0, o
     return o
@@ -59,3 +61,17 @@ def test_an_obstacle_on_the_straight_way_is_felt_and_passed_without_contact(x, y
     o = _run(scn, 1)
     assert o.min_clearance_m > 0.0 and o.charges >= 1, o
     assert o.path_length_m < 0.95 * _run(scn, 0).path_length_m, o
+
+
+def test_toward_a_goal_point_the_default_follows_the_goal_field_and_sight_goal_the_line():
+    # the goal field's descent to a point is near straight already; by default (sight_goal
+    # 0) the straight way is taken toward doors only, and the AGV drives to a goal point
+    # exactly as with the straight way off
+    scn = _scenario(order=PointOrder("room", 0.8, 6.5))
+    best, _ = shortest_path(scn)
+    field = _run(scn, 0)
+    default = _run(scn, 1, goal=0)
+    assert (default.path_length_m, default.time_s) == (field.path_length_m, field.time_s)
+    line = _run(scn, 1, goal=1)
+    assert line.path_length_m != field.path_length_m
+    assert line.path_length_m <= 1.2 * best, (line.path_length_m, best)
