@@ -11,9 +11,9 @@ virtual points (firmware/memory.py), which the guard and the boundary following 
 remembered ones.
 
 A cell is a coarse record: a ray may cross a corner of it, beside an obstacle that fills
-the rest. With ``inner`` (``seen_inner``, off by default), a ray sees only the cells whose
-inner half (a quarter cell from each side) it crosses; with 2, whose middle third
-(docs/navigation.md section 4).
+the rest. With ``inner`` 1 (``seen_inner``), a ray sees only the cells whose inner half (a
+quarter cell from each side) it crosses; with 2, the default, whose middle third; with 0,
+every cell it touches (docs/navigation.md section 4).
 
 The grid covers the room's rectangle (building frame); cells are ``cell_mm`` square, the
 size doubled until the room fits the bit array. Outside the rectangle all is "seen": the

@@ -1,10 +1,12 @@
 """The straight way: to the target in a line while nothing remembered lies near it.
 
 The room field's walls are level lines of phi, so its descent leaves every wall at right
-angles and bends toward the door: in a room with no obstacle at all the field's path is
-7 % longer than the straight line at the suite's median, and up to 57 % longer where the
-start lies near the door's own wall (docs/navigation.md section 4, "The straight way"; off
-by default, cfg.sight, for what it costs on the suite). Where the segment from the centre
+angles and bends toward the door: in a room with no obstacle at all the field's path to
+the door is 11 % longer than the shortest at the suite's median, and up to 57 % longer
+where the start lies near the door's own wall (docs/navigation.md section 4, "The straight
+way"; cfg.sight). The goal point's field bends far less (4 % at the median with no obstacle),
+and there the straight way cost more than it saved (it drove into L wedges), so by default
+the planner takes it toward doors only (cfg.sight_goal). Where the segment from the centre
 to the target keeps every remembered obstacle point, and every point of the unseen frontier
 (firmware/seen.py), more than ``R + clear_mm`` from the centre, the AGV drives that
 segment; elsewhere it follows the field, charges and all. The room is a rectangle and the
