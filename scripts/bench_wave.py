@@ -7,9 +7,9 @@ under both interpreters and prints the median time of a whole plan, of one contr
 share of a plan spread over steps (``wave_budget`` expansions), how many steps such a plan
 takes, of ``heading`` with the plan done, and of one step's ``Sight.check``
 (``sight_points`` points of its pass), and of one step's rays over the seen grid (the
-stick's ``sensors`` rays of ``range_max_mm``; plain, and with ``seen_inner``). A PC's MicroPython is no MCU: scale by the
-ratio of your board's MicroPython speed to this PC's (docs/navigation.md, "Cost of a control
-step").
+stick's ``sensors`` rays of ``range_max_mm``; plain, and with the default ``seen_inner``).
+A PC's MicroPython is no MCU: scale by the ratio of your board's MicroPython speed to this
+PC's (docs/navigation.md, "Cost of a control step").
 
 Usage: python scripts/bench_wave.py [--repeats 5] [--budget 100]
 """

@@ -5,7 +5,7 @@ Usage: <python> scripts/mp/wave_timer.py LENGTH_MM WIDTH_MM POINTS BUDGET REPEAT
 Prints one line: nodes cell plan_us(median) run_us(median per call) calls heading_us(median)
 sight_us(median of a step's check: cfg.sight_points points of the pass)
 rays_us rays_inner_us (medians of a step's cfg.sensors rays of range_max_mm over the seen
-grid, plain and with ``seen_inner``).
+grid, plain and with the default ``seen_inner``).
 The points make two walls across the room (the wave winds round them).
 """
 
@@ -17,6 +17,7 @@ from firmware.fixmath import cos_q14, sin_q14
 from firmware.memory import Memory
 from firmware.seen import Seen
 from firmware.sight import Sight
+from firmware.stick import Stick
 from firmware.wave import Wave
 
 try:
@@ -101,16 +102,16 @@ def main():
         sg.check(mem, x, y)
         sights.append(diff(ticks(), t))
     rays = []
-    for inner in (0, 1):
+    alpha = Stick(c).alpha                                # the sensors' mounting angles
+    for inner in (0, c.seen_inner):
         sn = Seen(c.seen_bytes, c.seen_cell_mm, inner)
         sn.set_room(0, 0, 0, length, width)
         times = []
         for r in range(repeats * 10):
             th = (r * 6553) & 0xFFFF                      # the fan round the room's middle
             t = ticks()
-            for i in range(c.sensors):
-                a = th + (i * c.fan_bam) // (c.sensors - 1) - c.fan_bam // 2
-                sn.ray(x, y, cos_q14(a), sin_q14(a), c.range_max_mm)
+            for a in alpha:
+                sn.ray(x, y, cos_q14(th + a), sin_q14(th + a), c.range_max_mm)
             times.append(diff(ticks(), t))
         rays.append(median(times))
     print(w.nx * w.ny, w.cell, median(plans), median(runs), calls, median(heads),
